@@ -1,0 +1,19 @@
+"""twomass: torsional-vibration control of two-mass drives.
+
+Hori's comparison of the fast disturbance observer (resonance ratio control)
+and the slow disturbance observer, both designed with Manabe's polynomial.
+
+Core modules (pure numerics, no UI): :mod:`twomass.plant`, :mod:`twomass.cdm`,
+:mod:`twomass.observer`, :mod:`twomass.design`, :mod:`twomass.loops`.
+"""
+from . import cdm
+from .design import (FastDesign, PIDesign, SlowDesign, design_fast, design_pi, design_slow)
+from .loops import ClosedLoop, Margins, closed_loop
+from .observer import DisturbanceObserver
+from .plant import TwoMassPlant
+
+__version__ = "0.1.0"
+
+__all__ = ["TwoMassPlant", "DisturbanceObserver", "FastDesign", "SlowDesign", "PIDesign",
+           "design_fast", "design_slow", "design_pi", "ClosedLoop", "Margins", "closed_loop",
+           "cdm"]

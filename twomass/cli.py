@@ -1,0 +1,127 @@
+"""Command line: ``twomass design`` and ``twomass simulate``."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _poles(p) -> list:
+    return [[float(z.real), float(z.imag)] for z in p]
+
+
+def design_report(inertia_ratio: float, J_total: float = 1.0, K_s: float = 1.0,
+                  slow_r: float | None = None) -> dict:
+    """The JSON-ready design of both observers for one plant.
+
+    Parameters
+    ----------
+    inertia_ratio, J_total, K_s : float
+        Nominal plant (see :meth:`TwoMassPlant.normalized`).
+    slow_r : float, optional
+        Slow observer's r (default p).
+
+    Returns
+    -------
+    dict
+        ``{"plant": {...}, "fast": {...}, "slow": {...}}``; poles and γ's are
+        of the nominal closed loop (ideal fast observer, eq. 15; slow, eq. 30).
+    """
+    from .design import design_fast, design_slow
+    from .plant import TwoMassPlant
+
+    plant = TwoMassPlant.normalized(inertia_ratio, J_total, K_s)
+    fast, slow = design_fast(plant), design_slow(plant, r=slow_r)
+    return {
+        "plant": {"J_M": plant.J_M, "J_L": plant.J_L, "K_s": plant.K_s,
+                  "inertia_ratio": plant.inertia_ratio, "omega_a": plant.omega_a,
+                  "omega_r": plant.omega_r, "resonance_ratio": plant.resonance_ratio},
+        "fast": {"K": fast.K, "H": fast.H, "R": fast.R, "Kp": fast.Kp, "KI": fast.KI,
+                 "tau": fast.tau, "gamma": [float(g) for g in fast.gamma],
+                 "poles": _poles(fast.poles)},
+        "slow": {"omega_o": float(slow.omega_o), "omega_c": float(slow.omega_c),
+                 "Kp": float(slow.Kp), "KI": float(slow.KI), "r": float(slow.r),
+                 "tau": slow.tau, "gamma": [float(g) for g in slow.gamma],
+                 "poles": _poles(slow.poles)},
+    }
+
+
+def _table(report: dict) -> str:
+    lines = []
+    for section in ("plant", "fast", "slow"):
+        lines.append(f"[{section}]")
+        for key, value in report[section].items():
+            if key == "poles":
+                value = ", ".join(f"{re:.6g}{im:+.6g}j" for re, im in value)
+            elif key == "gamma":
+                value = ", ".join(f"{g:.6g}" for g in value)
+            else:
+                value = f"{value:.10g}"
+            lines.append(f"  {key:<16} {value}")
+    return "\n".join(lines)
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
+    return value
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="twomass", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    d = sub.add_parser("design", help="design both observers for one plant")
+    d.add_argument("--inertia-ratio", type=_finite_float, required=True, help="R0 = J_L/J_M")
+    d.add_argument("--J-total", type=_finite_float, default=1.0, help="J_M + J_L")
+    d.add_argument("--K-s", type=_finite_float, default=1.0, help="shaft stiffness")
+    d.add_argument("--slow-r", type=_finite_float, default=None, help="slow observer r (default p)")
+    d.add_argument("--json", action="store_true", help="print JSON")
+    try:
+        from .sim_cli import add_simulate_parser
+    except ImportError:  # pragma: no cover - simulation not installed
+        pass
+    else:
+        add_simulate_parser(sub, _finite_float)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``twomass`` console script.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0 on success, 2 on bad arguments.
+    """
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "design":
+            report = design_report(args.inertia_ratio, args.J_total, args.K_s, args.slow_r)
+            print(json.dumps(report) if args.json else _table(report))
+        else:
+            args.run(args)
+    except ValueError as exc:
+        parser.exit(2, f"twomass {args.command}: error: {exc}\n")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,294 @@
+"""Linear closed loops: a nominal design applied to a real plant.
+
+One loop builder serves every observer. With the real plant written as
+(Fig. 4)::
+
+    ω_M = (N_MM T_M - K_s T_L) / D_p,   ω_L = (K_s ω_M - s T_L) / N_MM
+    N_MM = J_L s^2 + K_s,   D_p = s (J_M J_L s^2 + K_s (J_M + J_L))
+
+the observer as ``T_M = (num_u u - num_w ω_M) / F``
+(:meth:`DisturbanceObserver.polynomials`) and the PI controller as
+``u = (Kp s + KI)/s · (ω_ref - ω_M)``, elimination gives::
+
+    Q   = D_p F + num_w N_MM                 plant seen by the PI: num_u N_MM / Q  (eq. 28)
+    Φ   = Q s + num_u N_MM (Kp s + KI)       characteristic polynomial (eqs. 15, 30)
+    ω_ref -> ω_M :  num_u N_MM (Kp s + KI) / Φ
+    ω_ref -> ω_L :  K_s num_u (Kp s + KI) / Φ
+    T_L   -> ω_M : -K_s F s / Φ
+    T_L   -> ω_L : -[F s (J_M s^2 + K_s) + num_w s^2 + num_u s (Kp s + KI)] / Φ
+
+(the last uses s D_p + K_s^2 = N_MM (J_M s^2 + K_s)). Frequency responses are
+these polynomials evaluated with numpy on s = jω; :meth:`ClosedLoop.tf` gives
+the same loops as python-control objects.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import cdm
+from .observer import DisturbanceObserver
+from .plant import TwoMassPlant
+
+__all__ = ["ClosedLoop", "Margins", "closed_loop", "LOOP_NAMES"]
+
+#: Transfer functions every :class:`ClosedLoop` provides.
+LOOP_NAMES = ("ref_to_omega_M", "ref_to_omega_L", "load_to_omega_M", "load_to_omega_L",
+              "plant_observed", "plant_bare", "open_loop")
+
+
+def _add(*polys) -> np.ndarray:
+    n = max(len(p) for p in polys)
+    out = np.zeros(n)
+    for p in polys:
+        out[n - len(p):] += p
+    return out
+
+
+def _mul(*polys) -> np.ndarray:
+    out = np.array([1.0])
+    for p in polys:
+        out = np.convolve(out, p)
+    return out
+
+
+def _trim(p: np.ndarray) -> np.ndarray:
+    nz = np.flatnonzero(p)
+    return p[nz[0]:] if nz.size else np.array([0.0])
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of the open speed loop.
+
+    Attributes
+    ----------
+    gain_margin : float
+        Smallest gain margin (ratio, not dB); ``inf`` when the phase never
+        crosses -180°.
+    phase_margin : float
+        Phase margin at the gain crossover with the smallest |margin| (deg);
+        ``inf`` without gain crossover.
+    omega_gain : float
+        Phase crossover frequency of ``gain_margin`` (rad/s), ``nan`` if none.
+    omega_phase : float
+        Gain crossover frequency of ``phase_margin`` (rad/s), ``nan`` if none.
+    """
+
+    gain_margin: float
+    phase_margin: float
+    omega_gain: float
+    omega_phase: float
+
+
+def _reflect(p: np.ndarray) -> np.ndarray:
+    """Coefficients of p(-s)."""
+    n = len(p) - 1
+    return p * (-1.0) ** (n - np.arange(n + 1))
+
+
+def _on_jw(p: np.ndarray) -> np.ndarray:
+    """Real coefficients in ω of an even polynomial q(s) evaluated at s = jω."""
+    n = len(p) - 1
+    powers = n - np.arange(n + 1)
+    out = p * np.real(1j ** powers)
+    return _trim(out)
+
+
+def _positive_real_roots(p: np.ndarray) -> np.ndarray:
+    p = _trim(p)
+    if len(p) < 2:
+        return np.empty(0)
+    r = np.roots(p)
+    scale = max(1.0, float(np.max(np.abs(r)))) if r.size else 1.0
+    r = r[(np.abs(r.imag) <= 1e-7 * scale) & (r.real > 1e-9 * scale)].real
+    return np.unique(r)
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """PI speed loop with a disturbance observer on a (real) two-mass plant.
+
+    Parameters
+    ----------
+    plant : TwoMassPlant
+        The real plant (nominal × (1 + error)).
+    Kp, KI : float
+        PI gains (plant units).
+    observer : DisturbanceObserver
+        The observer as designed on the nominal plant.
+
+    Attributes
+    ----------
+    polynomials : dict
+        ``name -> (num, den)`` for every name in :data:`LOOP_NAMES`,
+        highest power first.
+    characteristic_polynomial : numpy.ndarray
+        Φ(s), whose roots are the closed-loop poles.
+    """
+
+    plant: TwoMassPlant
+    Kp: float
+    KI: float
+    observer: DisturbanceObserver
+    polynomials: dict = field(init=False, repr=False, compare=False)
+    characteristic_polynomial: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        P = self.plant
+        num_u, num_w, F = self.observer.polynomials()
+        N_MM, D_p = P.motor_polynomials()
+        Nc, s = np.array([self.Kp, self.KI]), np.array([1.0, 0.0])
+        Q = _add(_mul(D_p, F), _mul(num_w, N_MM))                # eq. (28) denominator
+        Phi = _trim(_add(_mul(Q, s), _mul(num_u, N_MM, Nc)))    # eqs. (15), (30)
+        load_motor = _add(_mul([P.J_M, 0.0, P.K_s], F, s), _mul(num_w, s), _mul(num_u, s, Nc))
+        polys = {
+            "ref_to_omega_M": (_mul(num_u, N_MM, Nc), Phi),
+            "ref_to_omega_L": (P.K_s * _mul(num_u, Nc), Phi),
+            "load_to_omega_M": (-P.K_s * _mul(F, s), Phi),
+            "load_to_omega_L": (-load_motor, Phi),
+            "plant_observed": (_mul(num_u, N_MM), _trim(Q)),
+            "plant_bare": (N_MM, D_p),
+            "open_loop": (_mul(num_u, N_MM, Nc), _trim(_mul(Q, s))),
+        }
+        object.__setattr__(self, "polynomials", {k: (_trim(n), d) for k, (n, d) in polys.items()})
+        object.__setattr__(self, "characteristic_polynomial", Phi)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles (rad/s), sorted by real part."""
+        p = np.roots(self.characteristic_polynomial)
+        return p[np.argsort(p.real)]
+
+    @property
+    def stable(self) -> bool:
+        """True when every closed-loop pole has a negative real part."""
+        return bool(np.all(self.poles.real < 0.0))
+
+    @property
+    def gamma(self) -> np.ndarray:
+        """Stability indices of Φ (nan where a coefficient is not positive)."""
+        a = self.characteristic_polynomial[::-1]  # a_0 first, so the result is γ_1 .. γ_{n-1}
+        with np.errstate(all="ignore"):
+            g = a[1:-1] ** 2 / (a[:-2] * a[2:])
+        return np.where((a[1:-1] > 0) & (a[:-2] > 0) & (a[2:] > 0), g, np.nan)
+
+    @property
+    def tau(self) -> float:
+        """Equivalent time constant a_1/a_0 of Φ (s)."""
+        return cdm.equivalent_time_constant(self.characteristic_polynomial)
+
+    def tf(self, name: str):
+        """One loop as a python-control transfer function.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`LOOP_NAMES`.
+
+        Returns
+        -------
+        control.TransferFunction
+        """
+        import control
+
+        num, den = self._get(name)
+        return control.tf(num, den)
+
+    def _get(self, name):
+        try:
+            return self.polynomials[name]
+        except KeyError:
+            raise ValueError(f"unknown loop {name!r}; expected one of {LOOP_NAMES}") from None
+
+    def frequency_response(self, omega, names=LOOP_NAMES) -> dict:
+        """Complex frequency responses, evaluated directly on s = jω.
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies (rad/s).
+        names : sequence of str, optional
+            Which loops (default all of :data:`LOOP_NAMES`).
+
+        Returns
+        -------
+        dict
+            ``name -> complex ndarray`` of the same shape as ``omega``.
+        """
+        s = 1j * np.asarray(omega, dtype=float)
+        out = {}
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for name in names:
+                num, den = self._get(name)
+                out[name] = np.polyval(num, s) / np.polyval(den, s)
+        return out
+
+    def margins(self) -> Margins:
+        """Gain and phase margins of the open speed loop, from polynomial roots.
+
+        Returns
+        -------
+        Margins
+            Computed exactly: gain crossovers are the positive real roots of
+            |N(jω)|^2 - |D(jω)|^2, phase crossovers those of Im N(jω) D(-jω)
+            with Re L(jω) < 0.
+        """
+        N, D = self.polynomials["open_loop"]
+        NN, DD = _mul(N, _reflect(N)), _mul(D, _reflect(D))
+        w_gc = _positive_real_roots(_on_jw(_add(NN, -DD)))
+        cross = _mul(N, _reflect(D))        # N(jω) D(-jω) = L(jω) |D(jω)|^2
+        n = len(cross) - 1
+        imag = _trim(cross * np.real(1j ** (n - np.arange(n + 1) - 1)))
+        w_pc = _positive_real_roots(imag)
+        pm, w_pm = math.inf, math.nan
+        if w_gc.size:
+            L = np.polyval(N, 1j * w_gc) / np.polyval(D, 1j * w_gc)
+            margins = np.degrees(np.angle(L)) + 180.0
+            margins = (margins + 180.0) % 360.0 - 180.0
+            k = int(np.argmin(np.abs(margins)))
+            pm, w_pm = float(margins[k]), float(w_gc[k])
+        gm, w_gm = math.inf, math.nan
+        if w_pc.size:
+            Nv, Dv = np.polyval(N, 1j * w_pc), np.polyval(D, 1j * w_pc)
+            scale = np.sqrt(np.abs(Nv) ** 2 + np.abs(Dv) ** 2)
+            ok = (np.abs(Dv) > 1e-9 * scale) & (np.abs(Nv) > 1e-9 * scale)  # not a pole or zero of L
+            L = Nv[ok] / Dv[ok]
+            neg = L.real < 0
+            if np.any(neg):
+                gms = 1.0 / np.abs(L[neg])
+                k = int(np.argmin(np.abs(np.log(gms))))
+                gm, w_gm = float(gms[k]), float(w_pc[ok][neg][k])
+        return Margins(gm, pm, w_gm, w_pm)
+
+
+def closed_loop(design, plant: TwoMassPlant | None = None, *,
+                fast_cutoff_ratio: float = 20.0) -> ClosedLoop:
+    """Apply a nominal design to a real plant.
+
+    Parameters
+    ----------
+    design : FastDesign, SlowDesign or PIDesign
+        The design (carries its nominal plant).
+    plant : TwoMassPlant, optional
+        The real plant; the nominal one by default.
+    fast_cutoff_ratio : float, optional
+        The fast observer's cut-off is ``fast_cutoff_ratio * omega_r`` of the
+        nominal plant (eq. 3); ``inf`` gives the ideal observer (eq. 15).
+        Ignored for the other designs.
+
+    Returns
+    -------
+    ClosedLoop
+    """
+    from .design import FastDesign
+
+    if isinstance(design, FastDesign):
+        if not fast_cutoff_ratio > 0:
+            raise ValueError(f"fast_cutoff_ratio must be positive, got {fast_cutoff_ratio!r}")
+        observer = design.observer(fast_cutoff_ratio * design.plant.omega_r)
+    else:
+        observer = design.observer()
+    return ClosedLoop(design.plant if plant is None else plant, design.Kp, design.KI, observer)
