@@ -17,3 +17,8 @@ __version__ = "0.1.0"
 __all__ = ["TwoMassPlant", "DisturbanceObserver", "FastDesign", "SlowDesign", "PIDesign",
            "design_fast", "design_slow", "design_pi", "ClosedLoop", "Margins", "closed_loop",
            "cdm"]
+
+from .scenario import Scenario  # noqa: E402
+from .simulate import SimResult, compute_metrics, simulate, simulate_batch  # noqa: E402
+
+__all__ += ["Scenario", "SimResult", "simulate", "simulate_batch", "compute_metrics"]

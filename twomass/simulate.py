@@ -1,0 +1,231 @@
+"""Nonlinear time simulation of the controlled two-mass drive (Figs. 13-15).
+
+Model (real plant = nominal × (1 + err), :meth:`TwoMassPlant.with_errors`)::
+
+    T_s   = K_s dz(θ, b)           dz(x, b) = x - b (x > b), x + b (x < -b), 0 otherwise
+    J_M ω_M' = T_M - T_s           J_L ω_L' = T_s - T_L            θ' = ω_M - ω_L   (Fig. 3)
+    u     = Kp e + KI x_I,  x_I' = e,  e = ω_ref - ω_M               (eq. 29)
+    z'    = ω_o (T_M + ω_o J_n ω_M - z),   d̂ = z - ω_o J_n ω_M       (Figs. 6, 11)
+    T_M   = sat(a u + b d̂, ±T_max)                                    (Fig. 13)
+
+with (a, b, J_n, ω_o) = (K, 1-K, J_M0, ratio·ω_r) for the fast observer
+(eqs. 6, 9), (1, 1, r J_M0, ω_o) for the slow one (eqs. 38-43) and (1, 0, -, -)
+for the plain PI baseline. The observer is fed the applied (limited) torque.
+Anti-windup (optional) is back-calculation with tracking time Kp/KI:
+x_I' = e + (T_M - T_cmd)/(a Kp). A sampled controller (``sample_time > 0``)
+updates PI and observer every period (x_I += Ts e, exact ZOH of the observer
+filter) and holds T_M in between.
+
+The integration is exact between mode switches (:mod:`twomass._kernel`):
+the result is limited only by where the switches are located (to ~1e-13 s).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+
+from . import _kernel as K
+from .scenario import Scenario
+
+__all__ = ["SimResult", "simulate", "simulate_batch", "compute_metrics", "METRIC_NAMES"]
+
+#: Keys of :attr:`SimResult.metrics`, in kernel order.
+METRIC_NAMES = ("overshoot", "settling_time", "dip", "recovery_time", "peak_torque",
+                "saturation_fraction", "iae", "stable")
+
+MAX_STEPS = 2_000_000
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Time responses and metrics of one simulation.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        What was simulated.
+    t : numpy.ndarray
+        Time (s), uniform, ``n_points`` samples from 0 to t_end.
+    omega_ref, omega_M, omega_L : numpy.ndarray
+        Reference, motor and load speed (rad/s).
+    T_M, T_s, T_L : numpy.ndarray
+        Applied motor torque, shaft torque and load torque (N m).
+    d_hat : numpy.ndarray
+        Observer estimate d̂ (N m).
+    metrics : dict
+        See :func:`compute_metrics`.
+    diverged_at : float
+        Time at which the states left every sensible bound (the arrays are NaN
+        from there on), ``inf`` if they never did.
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    omega_ref: np.ndarray
+    omega_M: np.ndarray
+    omega_L: np.ndarray
+    T_M: np.ndarray
+    T_s: np.ndarray
+    T_L: np.ndarray
+    d_hat: np.ndarray
+    metrics: dict = field(default_factory=dict)
+    diverged_at: float = math.inf
+
+
+def _steps(scenario: Scenario, n_points: int) -> int:
+    """Internal steps: the output spacing, subdivided to 1/4 rad of the fastest oscillation."""
+    real = scenario.real_plant()
+    spacing = scenario.t_end / (n_points - 1)
+    k = max(1, math.ceil(spacing * real.omega_r / 0.25))
+    n = (n_points - 1) * k
+    if n > MAX_STEPS:
+        raise ValueError(f"t_end = {scenario.t_end:g} s is too long for this plant "
+                         f"(omega_r = {real.omega_r:.3g} rad/s): {n} steps > {MAX_STEPS}")
+    return n
+
+
+def _params(scenario: Scenario, n_steps: int) -> np.ndarray:
+    s = scenario
+    real = s.real_plant()
+    design = s.design()
+    nominal = design.plant
+    if s.observer == "fast":
+        obs = design.observer(s.fast_cutoff_ratio * nominal.omega_r)
+        w_o = obs.omega_o
+    elif s.observer == "slow":
+        obs = design.observer()
+        w_o = obs.omega_o
+    else:  # the estimate is still computed (shown as d̂) but not fed back
+        obs = design.observer()
+        w_o = s.fast_cutoff_ratio * nominal.omega_r
+    p = np.empty(K.N_PARAMS)
+    p[K.P_JM], p[K.P_JL], p[K.P_KS] = real.J_M, real.J_L, real.K_s
+    p[K.P_KP], p[K.P_KI] = design.Kp, design.KI
+    p[K.P_A], p[K.P_B], p[K.P_JN], p[K.P_WO] = obs.input_gain, obs.feedback_gain, obs.J_n, w_o
+    p[K.P_BL], p[K.P_LIM] = s.backlash, s.torque_limit
+    p[K.P_AW] = 1.0 if s.anti_windup else 0.0
+    p[K.P_TS] = s.sample_time
+    p[K.P_REF], p[K.P_DIST], p[K.P_TD] = s.ref_step, s.disturbance_step, s.disturbance_time
+    p[K.P_TEND], p[K.P_NSTEP] = s.t_end, n_steps
+    return p
+
+
+def _check_n_points(n_points) -> int:
+    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) \
+            or not 11 <= n_points <= 100_001:
+        raise ValueError(f"n_points must be an integer in [11, 100001], got {n_points!r}")
+    return int(n_points)
+
+
+def _metric_dict(values) -> dict:
+    out = {name: float(v) for name, v in zip(METRIC_NAMES, values)}
+    out["stable"] = bool(values[-1] > 0.5)
+    return out
+
+
+def simulate(scenario: Scenario, *, n_points: int = 2001) -> SimResult:
+    """Simulate one scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case to run.
+    n_points : int, optional
+        Output samples from 0 to t_end (11 .. 100001).
+
+    Returns
+    -------
+    SimResult
+        Arrays on the output grid; metrics from the (possibly finer) internal grid.
+    """
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a twomass.Scenario, got {type(scenario).__name__}")
+    n_points = _check_n_points(n_points)
+    n_steps = _steps(scenario, n_points)
+    p = _params(scenario, n_steps)
+    rec = np.empty((K.N_REC, n_steps + 1))
+    diverged = float(K.simulate_one(p, rec))
+    t_fine = np.linspace(0.0, scenario.t_end, n_steps + 1)
+    out = np.empty(K.N_METRICS)
+    K.metrics(t_fine, rec[1], rec[0], rec[2], scenario.ref_step, scenario.disturbance_step,
+              scenario.disturbance_time, scenario.torque_limit, diverged, out)
+    every = n_steps // (n_points - 1)
+    r = rec[:, ::every]
+    t = t_fine[::every]
+    return SimResult(scenario=scenario, t=t, omega_ref=np.full_like(t, scenario.ref_step),
+                     omega_M=r[0], omega_L=r[1], T_M=r[2], T_s=r[3], T_L=r[5], d_hat=r[4],
+                     metrics=_metric_dict(out), diverged_at=diverged)
+
+
+def simulate_batch(scenarios: Iterable[Scenario]) -> dict[str, np.ndarray]:
+    """Metrics of many scenarios, in parallel (numba threads).
+
+    Parameters
+    ----------
+    scenarios : iterable of Scenario
+        The cases (any mix of observers and parameters).
+
+    Returns
+    -------
+    dict
+        ``metric name -> ndarray`` (one entry per scenario, in order); the same
+        values :func:`simulate` reports with its default ``n_points``.
+    """
+    scenarios = list(scenarios)
+    P = np.empty((len(scenarios), K.N_PARAMS))
+    for i, s in enumerate(scenarios):
+        if not isinstance(s, Scenario):
+            raise ValueError(f"scenarios[{i}] is not a twomass.Scenario")
+        P[i] = _params(s, _steps(s, 2001))
+    out = np.empty((len(scenarios), K.N_METRICS))
+    if len(scenarios):
+        K.batch_metrics(P, out)
+    res = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
+    res["stable"] = res["stable"] > 0.5
+    return res
+
+
+def compute_metrics(t, omega_L, omega_M, T_M, *, ref_step: float, disturbance_step: float,
+                    disturbance_time: float, torque_limit: float = math.inf,
+                    diverged_at: float = math.inf) -> dict:
+    """Step-response metrics from sampled signals.
+
+    Parameters
+    ----------
+    t : array_like
+        Increasing sample times (s).
+    omega_L, omega_M : array_like
+        Load and motor speed (rad/s).
+    T_M : array_like
+        Applied motor torque (N m).
+    ref_step, disturbance_step, disturbance_time : float
+        The test signals (reference step at t = 0, load step at disturbance_time).
+    torque_limit : float, optional
+        The limiter level (``inf`` for none).
+    diverged_at : float, optional
+        Divergence time, ``inf`` if none.
+
+    Returns
+    -------
+    dict
+        ``overshoot`` (max of ω_L over the reference before the load step,
+        relative to |ref_step|), ``settling_time`` (s, entry into the ±2 % band
+        for good before the load step; ``inf`` if never), ``dip`` (largest drop
+        of ω_L after the load step, rad/s), ``recovery_time`` (s after the load
+        step to re-enter ±2 % of |ref_step| for good; ``inf`` if never),
+        ``peak_torque`` (max |T_M|), ``saturation_fraction`` (time at the limit /
+        duration), ``iae`` (∫|ω_ref - ω_L| dt) and ``stable`` (False on
+        divergence, on an oscillation in the last 10 % of the run that has not
+        decayed below 80 % of the 10 % before, or on a mean error there above
+        10 % of the largest error).
+    """
+    arrays = [np.ascontiguousarray(a, dtype=float) for a in (t, omega_L, omega_M, T_M)]
+    if len({a.size for a in arrays}) != 1 or arrays[0].size < 2:
+        raise ValueError("t, omega_L, omega_M and T_M must have the same length >= 2")
+    out = np.empty(K.N_METRICS)
+    K.metrics(*arrays, float(ref_step), float(disturbance_step), float(disturbance_time),
+              float(torque_limit), float(diverged_at), out)
+    return _metric_dict(out)
