@@ -83,7 +83,7 @@ def _build(p, dz, sat, held, T_hold, ref, T_L, A, c):
             c[3] += k * (Tm - g0)
 
 
-@njit(**_cache)
+@njit(inline="always", **_cache)
 def _affine(M, G, x, c, out):
     """out = M x + G c (5-vectors; out may not alias x)."""
     for i in range(5):
@@ -93,7 +93,7 @@ def _affine(M, G, x, c, out):
         out[i] = acc
 
 
-@njit(**_cache)
+@njit(inline="always", **_cache)
 def _rate(A, x, c, out):
     """out = A x + c."""
     for i in range(5):
@@ -153,34 +153,42 @@ def _levels(A, h, Phi, Gam):
     return J
 
 
-@njit(**_cache)
-def _flow(x, A, c, delta, h, J, Phi, Gam, out, tmp):
-    """out = exact affine flow of x over delta (0 <= delta <= h); tmp: (2, 5) scratch."""
-    y, z = tmp[0], tmp[1]
+@njit(inline="always", **_cache)
+def _flow(x, k, A4, c, delta, h, J, Phi4, Gam4, out, y, z):
+    """out = exact affine flow of x over delta (0 <= delta <= h) in mode table k."""
     for i in range(5):
         y[i] = x[i]
     rem = delta
+    dj = h
     for j in range(J + 1):
-        dj = h / 2.0 ** j
-        if rem >= dj:
-            _affine(Phi[j], Gam[j], y, c, z)
+        if rem >= dj * (1.0 - 1e-12):   # rounding of t_next - t must not split a full step
+            for i in range(5):
+                acc = 0.0
+                for l in range(5):
+                    acc += Phi4[k, j, i, l] * y[l] + Gam4[k, j, i, l] * c[l]
+                z[i] = acc
             for i in range(5):
                 y[i] = z[i]
             rem -= dj
-            if rem <= 0.0:
+            if rem <= 1e-15 * h:
+                rem = 0.0
                 break
+        dj *= 0.5
     if rem > 0.0:   # ‖A‖ rem <= 0.5: Taylor series of the affine flow on the vector
-        _rate(A, y, c, z)
         for i in range(5):
-            z[i] *= rem
+            acc = c[i]
+            for l in range(5):
+                acc += A4[k, i, l] * y[l]
+            z[i] = acc * rem
+        for i in range(5):
             y[i] += z[i]
-        for k in range(2, 25):
+        for n in range(2, 25):
             big, small = 0.0, 0.0
             for i in range(5):
                 acc = 0.0
-                for j in range(5):
-                    acc += A[i, j] * z[j]
-                out[i] = acc * (rem / k)
+                for l in range(5):
+                    acc += A4[k, i, l] * z[l]
+                out[i] = acc * (rem / n)
             for i in range(5):
                 z[i] = out[i]
                 y[i] += z[i]
@@ -192,22 +200,23 @@ def _flow(x, A, c, delta, h, J, Phi, Gam, out, tmp):
         out[i] = y[i]
 
 
-@njit(**_cache)
+@njit(inline="always", **_cache)
 def _tcmd(p, x, ref):
     a, b = p[P_A], p[P_B]
     return (a * (p[P_KP] * (ref - x[0]) + p[P_KI] * x[3])
             + b * (x[4] - p[P_WO] * p[P_JN] * x[0]))
 
 
-@njit(**_cache)
-def _switch_values(p, x, xd, ref, dz, sat, held, out, dout):
+@njit(inline="always", **_cache)
+def _switch_values(p, x, ref, T_L, T_hold, dz, sat, held, out, dout):
     """Switching functions φ_k (event when φ_k goes from <= 0 to > 0) and their rates.
 
-    k = 0: dead zone leaves current side / enters upper, k = 1: enters lower,
-    k = 2: limiter upper, k = 3: limiter lower. Inactive ones get -1.
+    k = 0: dead zone leaves the current side / enters the upper one, k = 1: enters
+    the lower one, k = 2: limiter upper, k = 3: limiter lower. Inactive ones: -1, rate 0.
     """
     bl, lim = p[P_BL], p[P_LIM]
-    th, thd = x[2], xd[2]
+    th = x[2]
+    thd = x[0] - x[1]
     for k in range(4):
         out[k] = -1.0
         dout[k] = 0.0
@@ -220,10 +229,16 @@ def _switch_values(p, x, xd, ref, dz, sat, held, out, dout):
         else:
             out[0], dout[0] = th + bl, thd
     if not held and lim < np.inf:
-        a, b = p[P_A], p[P_B]
+        a, b, wo, Jn, Kp, KI = p[P_A], p[P_B], p[P_WO], p[P_JN], p[P_KP], p[P_KI]
         T = _tcmd(p, x, ref)
-        Td = (a * (-p[P_KP] * xd[0] + p[P_KI] * xd[3])
-              + b * (xd[4] - p[P_WO] * p[P_JN] * xd[0]))
+        Tm = T if sat == 0 else sat * lim
+        Ts = p[P_KS] * (th - dz * bl) if dz != 0 else 0.0
+        wMd = (Tm - Ts) / p[P_JM]
+        xId = ref - x[0]
+        if sat != 0 and p[P_AW] > 0.0:
+            xId += (Tm - T) / (a * Kp)
+        zd = wo * (Tm + wo * Jn * x[0] - x[4])
+        Td = a * (-Kp * wMd + KI * xId) + b * (zd - wo * Jn * wMd)
         if sat == 0:
             out[2], dout[2] = T - lim, Td
             out[3], dout[3] = -(T + lim), -Td
@@ -267,45 +282,45 @@ def _hermite_max(f0, f1, d0, d1, dt):
     return best_u * dt, best_f
 
 
-@njit(**_cache)
-def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, A, vec, sw):
+@njit(inline="always", **_cache)
+def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, c, key, x1, xm,
+             y, z, f0, d0, f1, d1, fm, dm):
     """Integrate x over dt (<= h) in place, handling every mode switch.
 
-    mode = [dz, sat, held]; vec: (8, 5) and sw: (6, 4) scratch; returns the number of switches.
+    mode = [dz, sat, held]; c and key: the affine term and the (dz, sat, T_L, T_hold) it was
+    built for; the rest is scratch. Returns the number of switches.
     """
-    c, xd0, xd1, x1, xm, tmp = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5:7]
-    f0, d0, f1, d1, fm, dm = sw[0], sw[1], sw[2], sw[3], sw[4], sw[5]
     n_switch = 0
     remaining = dt
     while remaining > 0.0 and n_switch < 1000:
         dz, sat, held = mode[0], mode[1], mode[2]
         k = (2 if dz != 0 else 0) + (1 if (sat != 0 or held) else 0)
         if tables[k] == 0:                     # lazily build the step table of this A
-            _build(p, 1 if dz != 0 else 0, 1 if sat != 0 else 0, held, 0.0, 0.0, 0.0, A4[k], c)
+            _build(p, 1 if dz != 0 else 0, 1 if sat != 0 else 0, held, 0.0, 0.0, 0.0, A4[k], xm)
             J4[k] = _levels(A4[k], h, Phi4[k], Gam4[k])
             tables[k] = 1
-        _build(p, dz, sat, held, T_hold, ref, T_L, A, c)
-        Ak, Pk, Gk, Jk = A4[k], Phi4[k], Gam4[k], J4[k]
-        _flow(x, Ak, c, remaining, h, Jk, Pk, Gk, x1, tmp)
-        _rate(Ak, x, c, xd0)
-        _rate(Ak, x1, c, xd1)
-        _switch_values(p, x, xd0, ref, dz, sat, held, f0, d0)
-        _switch_values(p, x1, xd1, ref, dz, sat, held, f1, d1)
+            key[0] = np.nan
+        if key[0] != dz or key[1] != sat or key[2] != T_L or key[3] != T_hold:
+            _build(p, dz, sat, held, T_hold, ref, T_L, A4[4], c)
+            key[0], key[1], key[2], key[3] = dz, sat, T_L, T_hold
+        Jk = J4[k]
+        _flow(x, k, A4, c, remaining, h, Jk, Phi4, Gam4, x1, y, z)
+        _switch_values(p, x, ref, T_L, T_hold, dz, sat, held, f0, d0)
+        _switch_values(p, x1, ref, T_L, T_hold, dz, sat, held, f1, d1)
         # earliest event among the active switching functions
         best_t, best_k = np.inf, -1
         for e in range(4):
-            lo, hi = 0.0, -1.0
-            flo, fhi = f0[e], f1[e]
             if f0[e] == -1.0 and d0[e] == 0.0 and f1[e] == -1.0:
                 continue                               # inactive
+            lo, hi = 0.0, -1.0
+            flo, fhi = f0[e], f1[e]
             if f1[e] > 0.0 and f0[e] <= 0.0:
                 hi = remaining
             elif f0[e] <= 0.0 and f1[e] <= 0.0 and d0[e] > 0.0 and d1[e] < 0.0:
                 tm, fmax = _hermite_max(f0[e], f1[e], d0[e], d1[e], remaining)
                 if fmax > -1e-3 * (abs(f0[e]) + abs(f1[e])):
-                    _flow(x, Ak, c, tm, h, Jk, Pk, Gk, xm, tmp)
-                    _rate(Ak, xm, c, xd1)
-                    _switch_values(p, xm, xd1, ref, dz, sat, held, fm, dm)
+                    _flow(x, k, A4, c, tm, h, Jk, Phi4, Gam4, xm, y, z)
+                    _switch_values(p, xm, ref, T_L, T_hold, dz, sat, held, fm, dm)
                     if fm[e] > 0.0:
                         hi, fhi = tm, fm[e]
             if hi < 0.0 or hi >= best_t:
@@ -318,9 +333,8 @@ def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, A,
                 tt = lo - flo * (hi - lo) / (fhi - flo)
                 if not (lo < tt < hi):
                     tt = 0.5 * (lo + hi)
-                _flow(x, Ak, c, tt, h, Jk, Pk, Gk, xm, tmp)
-                _rate(Ak, xm, c, xd1)
-                _switch_values(p, xm, xd1, ref, dz, sat, held, fm, dm)
+                _flow(x, k, A4, c, tt, h, Jk, Phi4, Gam4, xm, y, z)
+                _switch_values(p, xm, ref, T_L, T_hold, dz, sat, held, fm, dm)
                 ft = fm[e]
                 if ft > 0.0:
                     hi, fhi = tt, ft
@@ -332,24 +346,18 @@ def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, A,
                     if side == -1:
                         fhi *= 0.5
                     side = -1
-                if ft == 0.0:
-                    hi = tt
-                    break
             best_t, best_k = hi, e
         if best_k < 0:
             for i in range(5):
                 x[i] = x1[i]
             return n_switch
-        _flow(x, Ak, c, best_t, h, Jk, Pk, Gk, xm, tmp)
+        _flow(x, k, A4, c, best_t, h, Jk, Phi4, Gam4, xm, y, z)
         for i in range(5):
             x[i] = xm[i]
         remaining -= best_t
         n_switch += 1
         if best_k == 0:
-            if dz == 0:
-                mode[0] = 1
-            else:
-                mode[0] = 0
+            mode[0] = 1 if dz == 0 else 0
         elif best_k == 1:
             mode[0] = -1
         elif best_k == 2:
@@ -372,7 +380,7 @@ def _initial_sat(p, x, ref):
     return 0
 
 
-@njit(**_cache)
+@njit(inline="always", **_cache)
 def _record(p, x, mode, ref, T_L, T_hold, rec, i):
     Ks, bl = p[P_KS], p[P_BL]
     T = _tcmd(p, x, ref)
@@ -400,14 +408,15 @@ def simulate_one(p, rec):
     t_end, t_d, Ts = p[P_TEND], p[P_TD], p[P_TS]
     h = t_end / n_steps
     ref, dist = p[P_REF], p[P_DIST]
-    A4 = np.zeros((4, 5, 5))
-    Phi4 = np.zeros((4, N_LEVELS, 5, 5))
-    Gam4 = np.zeros((4, N_LEVELS, 5, 5))
+    A4 = np.zeros((5, 5, 5))          # four mode matrices + the current one
+    Phi4 = np.empty((4, N_LEVELS, 5, 5))
+    Gam4 = np.empty((4, N_LEVELS, 5, 5))
     J4 = np.zeros(4, dtype=np.int64)
     tables = np.zeros(4, dtype=np.int64)
-    A = np.zeros((5, 5))
-    vec = np.zeros((8, 5))
-    sw = np.zeros((6, 4))
+    c, x1, xm, y, z = np.zeros(5), np.zeros(5), np.zeros(5), np.zeros(5), np.zeros(5)
+    f0, d0, f1, d1, fm, dm = (np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4),
+                              np.zeros(4))
+    key = np.full(4, np.nan)
     x = np.zeros(5)
     held = 1 if Ts > 0.0 else 0
     T_L = dist if t_d <= 0.0 else 0.0
@@ -445,7 +454,7 @@ def simulate_one(p, rec):
                     event = 3
             if t_next > t:
                 _advance(p, x, t_next - t, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4,
-                         h, A, vec, sw)
+                         h, c, key, x1, xm, y, z, f0, d0, f1, d1, fm, dm)
             t = t_next
             if event == 1 or event == 3:
                 T_L = dist
@@ -567,7 +576,7 @@ def metrics(t, w_L, w_M, T_M, ref, dist, t_d, lim, diverged, out):
             A2 = max(a2max - a2min, b2max - b2min)
             A1 = max(a1max - a1min, b1max - b1min) if a1max > -np.inf else A2
             tol = 1e-3 * scale
-            if A2 > tol and A2 >= 0.8 * A1:
+            if A2 > tol and A2 >= 0.9 * A1:
                 stable = 0.0
             if cnt > 0 and abs(mean_err / cnt) > 0.1 * scale:
                 stable = 0.0

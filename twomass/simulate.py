@@ -219,7 +219,7 @@ def compute_metrics(t, omega_L, omega_M, T_M, *, ref_step: float, disturbance_st
         ``peak_torque`` (max |T_M|), ``saturation_fraction`` (time at the limit /
         duration), ``iae`` (∫|ω_ref - ω_L| dt) and ``stable`` (False on
         divergence, on an oscillation in the last 10 % of the run that has not
-        decayed below 80 % of the 10 % before, or on a mean error there above
+        decayed below 90 % of the 10 % before, or on a mean error there above
         10 % of the largest error).
     """
     arrays = [np.ascontiguousarray(a, dtype=float) for a in (t, omega_L, omega_M, T_M)]
