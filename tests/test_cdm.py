@@ -76,7 +76,7 @@ def test_manabe_standard_form_is_stable(order):
 positive = st.floats(min_value=0.05, max_value=20.0, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, database=None)
 @given(tau=st.floats(min_value=1e-2, max_value=1e2), a0=st.floats(min_value=1e-3, max_value=1e3),
        g=st.lists(positive, min_size=1, max_size=6))
 def test_characteristic_polynomial_inverts_stability_indices(tau, a0, g):
@@ -87,7 +87,7 @@ def test_characteristic_polynomial_inverts_stability_indices(tau, a0, g):
     assert cdm.equivalent_time_constant(p) == approx(tau, rel=1e-12)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, database=None)
 @given(st.lists(st.floats(min_value=1e-2, max_value=1e2), min_size=3, max_size=8))
 def test_stability_indices_inverts_characteristic_polynomial(coeffs):
     p = np.array(coeffs)

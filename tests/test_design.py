@@ -282,7 +282,7 @@ def closed_char_poly(blocks):
     return ref.char_poly(sys), sys
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, database=None)
 @given(R0=log_uniform, J=log_scale, Ks=log_scale)
 def test_fast_design_closed_loop_is_manabe(R0, J, Ks):
     P = TwoMassPlant.normalized(R0, J, Ks)
@@ -296,7 +296,7 @@ def test_fast_design_closed_loop_is_manabe(R0, J, Ks):
     assert np.all(np.linalg.eigvals(sys.A).real < 0)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, database=None)
 @given(R0=log_uniform, J=log_scale, Ks=log_scale)
 def test_slow_design_closed_loop_is_manabe(R0, J, Ks):
     P = TwoMassPlant.normalized(R0, J, Ks)
@@ -311,7 +311,7 @@ def test_slow_design_closed_loop_is_manabe(R0, J, Ks):
     assert d.tau * P.omega_a == approx(tau, rel=1e-10)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, database=None)
 @given(R0=log_uniform, J=log_scale, Ks=log_scale,
        rho=st.floats(min_value=math.log(0.3), max_value=math.log(6.0)).map(math.exp))
 def test_slow_gamma4_independent_of_r(R0, J, Ks, rho):
