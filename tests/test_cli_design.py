@@ -172,6 +172,7 @@ def test_J_total_and_K_s_scaling(capsys, R0, J, Ks):
     assert f["KI"] == approx(f0["KI"] * J * k ** 2, rel=1e-12)  # ∝ J_L ω_a^2
     s, s0 = rep["slow"], base["slow"]
     assert s["r"] == approx(s0["r"], rel=1e-14)
+    assert s["r"] == approx(1 + R0, rel=1e-14)
     assert s["omega_o"] == approx(s0["omega_o"] * k, rel=1e-12)
     assert s["omega_c"] == approx(s0["omega_c"] * k, rel=1e-12)
     assert s["Kp"] == approx(s0["Kp"] * J * k, rel=1e-12)       # ∝ J_total ω_a

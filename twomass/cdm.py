@@ -18,6 +18,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ._validate import check_positive
+
 __all__ = [
     "stability_indices",
     "equivalent_time_constant",
@@ -37,6 +39,16 @@ def _ascending(coeffs) -> np.ndarray:
     return a[::-1]  # a[0] = a_0, ..., a[n] = a_n
 
 
+def _indices_array(indices) -> np.ndarray:
+    try:
+        g = np.asarray(indices, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"indices must be positive finite numbers, got {indices!r}") from None
+    if g.ndim != 1 or g.size < 1 or np.any(~np.isfinite(g)) or np.any(g <= 0):
+        raise ValueError(f"indices must be positive finite numbers, got {indices!r}")
+    return g
+
+
 def stability_indices(coeffs) -> np.ndarray:
     """Stability indices of a polynomial (eqs. 17-19, 32-35).
 
@@ -54,7 +66,8 @@ def stability_indices(coeffs) -> np.ndarray:
     a = _ascending(coeffs)
     if np.any(a == 0.0):
         raise ValueError("stability indices need every coefficient non-zero")
-    return a[1:-1] ** 2 / (a[2:] * a[:-2])
+    with np.errstate(over="ignore", invalid="ignore"):
+        return a[1:-1] ** 2 / (a[2:] * a[:-2])
 
 
 def equivalent_time_constant(coeffs) -> float:
@@ -111,11 +124,9 @@ def characteristic_polynomial(tau: float, indices: Sequence[float], a0: float = 
     numpy.ndarray
         ``[a_n, ..., a_0]`` with a_i = a_0 τ^i / (γ_{i-1} γ_{i-2}^2 ... γ_1^{i-1}).
     """
-    g = np.asarray(indices, dtype=float)
-    if g.ndim != 1 or g.size < 1 or np.any(~np.isfinite(g)) or np.any(g <= 0):
-        raise ValueError(f"indices must be positive finite numbers, got {indices!r}")
-    if not (np.isfinite(tau) and tau > 0):
-        raise ValueError(f"tau must be positive and finite, got {tau!r}")
+    g = _indices_array(indices)
+    tau = check_positive("tau", tau)
+    a0 = check_positive("a0", a0)
     n = g.size + 1
     a = np.empty(n + 1)
     a[0] = a0
@@ -140,7 +151,7 @@ def stability_limits(indices: Sequence[float]) -> np.ndarray:
         γ_1* .. γ_{n-1}*, with 1/γ_0 = 1/γ_n = 0. A polynomial whose
         γ_i exceed 1.12 γ_i* everywhere is stable (sufficient condition).
     """
-    g = np.asarray(indices, dtype=float)
+    g = _indices_array(indices)
     inv = np.concatenate(([0.0], 1.0 / g, [0.0]))
     return inv[2:] + inv[:-2]
 

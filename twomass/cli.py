@@ -115,6 +115,10 @@ def main(argv=None) -> int:
     try:
         if args.command == "design":
             report = design_report(args.inertia_ratio, args.J_total, args.K_s, args.slow_r)
+            try:
+                json.dumps(report, allow_nan=False)
+            except ValueError:
+                raise ValueError("the design is not finite for this plant (too extreme)") from None
             print(json.dumps(report) if args.json else _table(report))
         else:
             args.run(args)

@@ -395,11 +395,15 @@ def design_slow(plant: TwoMassPlant, *, r: float | None = None,
     if method == "closed":
         w_o, w_c, Kp_n = _slow_normalized_closed(r / p, g)
     elif method == "numeric":
-        try:
-            w_o, w_c, Kp_n = cdm.solve_indices(
-                lambda x: slow_polynomial(p, r, *x), [0.3 * p / r, 0.3, 0.6], g)
-        except ValueError as exc:
-            raise ValueError(f"no slow design for r = {r:.4g}: {exc}") from None
+        w_o = None
+        for guess in ([0.3, 0.3, 0.6], [1.5, 0.15, 0.2], [0.15, 0.6, 0.4], [3.0, 0.15, 0.1]):
+            try:  # a few generic starts (the solution moves far with r/p)
+                w_o, w_c, Kp_n = cdm.solve_indices(lambda x: slow_polynomial(p, r, *x), guess, g)
+                break
+            except ValueError as exc:
+                error = exc
+        if w_o is None:
+            raise ValueError(f"no slow design for r = {r:.4g}: {error}")
     else:
         raise ValueError(f"method must be 'closed' or 'numeric', got {method!r}")
     poly = slow_polynomial(p, r, w_o, w_c, Kp_n)

@@ -143,7 +143,7 @@ class ClosedLoop:
         Nc, s = np.array([self.Kp, self.KI]), np.array([1.0, 0.0])
         Q = _add(_mul(D_p, F), _mul(num_w, N_MM))                # eq. (28) denominator
         Phi = _trim(_add(_mul(Q, s), _mul(num_u, N_MM, Nc)))    # eqs. (15), (30)
-        load_motor = _add(_mul([P.J_M, 0.0, P.K_s], F, s), _mul(num_w, s), _mul(num_u, s, Nc))
+        load_motor = _add(_mul([P.J_M, 0.0, P.K_s], F, s), _mul(num_w, s, s), _mul(num_u, s, Nc))
         polys = {
             "ref_to_omega_M": (_mul(num_u, N_MM, Nc), Phi),
             "ref_to_omega_L": (P.K_s * _mul(num_u, Nc), Phi),

@@ -72,8 +72,7 @@ class TwoMassPlant:
         """
         R0 = check_positive("inertia_ratio", inertia_ratio)
         J = check_positive("J_total", J_total)
-        J_M = J / (1.0 + R0)
-        return cls(J_M=J_M, J_L=J - J_M, K_s=K_s)
+        return cls(J_M=J / (1.0 + R0), J_L=J * R0 / (1.0 + R0), K_s=K_s)
 
     @property
     def J_total(self) -> float:
