@@ -19,6 +19,6 @@ __all__ = ["TwoMassPlant", "DisturbanceObserver", "FastDesign", "SlowDesign", "P
            "cdm"]
 
 from .scenario import Scenario  # noqa: E402
-from .simulate import SimResult, compute_metrics, simulate, simulate_batch  # noqa: E402
+from .simulate import SimResult, compute_metrics, simulate, simulate_batch, warmup  # noqa: E402
 
-__all__ += ["Scenario", "SimResult", "simulate", "simulate_batch", "compute_metrics"]
+__all__ += ["Scenario", "SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup"]

@@ -88,6 +88,8 @@ def _build_parser() -> argparse.ArgumentParser:
     d.add_argument("--K-s", type=_finite_float, default=1.0, help="shaft stiffness")
     d.add_argument("--slow-r", type=_finite_float, default=None, help="slow observer r (default p)")
     d.add_argument("--json", action="store_true", help="print JSON")
+    w = sub.add_parser("warmup", help="compile the simulation kernels into numba's cache")
+    w.set_defaults(run=lambda args: print(f"kernels ready in {__import__('twomass').warmup():.1f} s"))
     try:
         from .sim_cli import add_simulate_parser
     except ImportError:  # pragma: no cover - simulation not installed

@@ -30,7 +30,7 @@ import numpy as np
 from . import _kernel as K
 from .scenario import Scenario
 
-__all__ = ["SimResult", "simulate", "simulate_batch", "compute_metrics", "METRIC_NAMES"]
+__all__ = ["SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup", "METRIC_NAMES"]
 
 #: Keys of :attr:`SimResult.metrics`, in kernel order.
 METRIC_NAMES = ("overshoot", "settling_time", "dip", "recovery_time", "peak_torque",
@@ -229,3 +229,22 @@ def compute_metrics(t, omega_L, omega_M, T_M, *, ref_step: float, disturbance_st
     K.metrics(*arrays, float(ref_step), float(disturbance_step), float(disturbance_time),
               float(torque_limit), float(diverged_at), out)
     return _metric_dict(out)
+
+
+def warmup() -> float:
+    """Compile (or load from numba's cache) every simulation kernel now.
+
+    Returns
+    -------
+    float
+        Seconds it took: ~20 s the first time on a machine, ~0.5 s from the cache.
+        Run it at install or image build (``twomass warmup``) so that no user waits.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    short = Scenario(t_end=2.0, disturbance_time=1.0)
+    simulate(short, n_points=11)
+    simulate(short.replace(sample_time=0.1), n_points=11)
+    simulate_batch([short, short.replace(observer="slow")])
+    return time.perf_counter() - t0
