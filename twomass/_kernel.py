@@ -33,74 +33,64 @@ N_REC = 8              # recorded channels: ω_M, ω_L, T_M, T_s, d̂, T_L, θ, 
 
 _cache = dict(cache=True, nogil=True, fastmath=False)
 
+# flat float workspace (one array argument keeps numba's per-call overhead low)
+W_X, W_X1, W_XM, W_Y, W_Z, W_C, W_T = 0, 5, 10, 15, 20, 25, 30
+W_F0, W_D0, W_F1, W_D1, W_FM, W_DM = 35, 39, 43, 47, 51, 55
+W_KEY = 59
+N_W = 63
+# int workspace: mode (dz, sat, held), step tables built?, their depth J
+I_DZ, I_SAT, I_HELD, I_TAB, I_J = 0, 1, 2, 3, 7
+N_I = 11
+
 
 @njit(**_cache)
-def _build(p, dz, sat, held, T_hold, ref, T_L, A, c):
-    """Fill A (5x5) and c (5) for one mode."""
+def _build(p, dz, sat, held, T_hold, ref, T_L, A4, kA, W):
+    """Fill A4[kA] (5x5) and the affine term W[W_C:W_C+5] for one mode."""
     JM, JL, Ks = p[P_JM], p[P_JL], p[P_KS]
     a, b, Jn, wo = p[P_A], p[P_B], p[P_JN], p[P_WO]
     Kp, KI = p[P_KP], p[P_KI]
     bl, lim, aw = p[P_BL], p[P_LIM], p[P_AW]
+    C = W_C
     for i in range(5):
-        c[i] = 0.0
+        W[C + i] = 0.0
         for j in range(5):
-            A[i, j] = 0.0
+            A4[kA, i, j] = 0.0
     # T_cmd = g.x + g0 with g = [-a Kp - b wo Jn, 0, 0, a KI, b], g0 = a Kp ref
     g0 = a * Kp * ref
     dzon = 1.0 if dz != 0 else 0.0
-    # shaft torque T_s = Ks (theta - dz bl) when engaged
-    A[0, 2] = -Ks * dzon / JM
-    c[0] = Ks * dz * bl / JM
-    A[1, 2] = Ks * dzon / JL
-    c[1] = (-Ks * dz * bl - T_L) / JL
-    A[2, 0] = 1.0
-    A[2, 1] = -1.0
+    # shaft torque T_s = Ks (theta - dz bl) when engaged (Fig. 13: backlash)
+    A4[kA, 0, 2] = -Ks * dzon / JM
+    W[C] = Ks * dz * bl / JM
+    A4[kA, 1, 2] = Ks * dzon / JL
+    W[C + 1] = (-Ks * dz * bl - T_L) / JL
+    A4[kA, 2, 0] = 1.0
+    A4[kA, 2, 1] = -1.0
     if held:                       # sampled controller: T_M held, controller states frozen
-        c[0] += T_hold / JM
+        W[C] += T_hold / JM
         return
-    A[3, 0] = -1.0
-    c[3] = ref
+    A4[kA, 3, 0] = -1.0
+    W[C + 3] = ref
     if sat == 0:                   # T_M = T_cmd
-        A[0, 0] += (-a * Kp - b * wo * Jn) / JM
-        A[0, 3] += a * KI / JM
-        A[0, 4] += b / JM
-        c[0] += g0 / JM
-        A[4, 0] = wo * (-a * Kp - b * wo * Jn + wo * Jn)
-        A[4, 3] = wo * a * KI
-        A[4, 4] = wo * (b - 1.0)
-        c[4] = wo * g0
-    else:                          # T_M = sat * lim
+        A4[kA, 0, 0] += (-a * Kp - b * wo * Jn) / JM
+        A4[kA, 0, 3] += a * KI / JM
+        A4[kA, 0, 4] += b / JM
+        W[C] += g0 / JM
+        A4[kA, 4, 0] = wo * (-a * Kp - b * wo * Jn + wo * Jn)
+        A4[kA, 4, 3] = wo * a * KI
+        A4[kA, 4, 4] = wo * (b - 1.0)
+        W[C + 4] = wo * g0
+    else:                          # T_M = sat * lim (torque limiter)
         Tm = sat * lim
-        c[0] += Tm / JM
-        A[4, 0] = wo * wo * Jn
-        A[4, 4] = -wo
-        c[4] = wo * Tm
+        W[C] += Tm / JM
+        A4[kA, 4, 0] = wo * wo * Jn
+        A4[kA, 4, 4] = -wo
+        W[C + 4] = wo * Tm
         if aw > 0.0:               # back-calculation, tracking time Kp/KI
             k = 1.0 / (a * Kp)
-            A[3, 0] += k * (a * Kp + b * wo * Jn)
-            A[3, 3] += -k * a * KI
-            A[3, 4] += -k * b
-            c[3] += k * (Tm - g0)
-
-
-@njit(inline="always", **_cache)
-def _affine(M, G, x, c, out):
-    """out = M x + G c (5-vectors; out may not alias x)."""
-    for i in range(5):
-        acc = 0.0
-        for j in range(5):
-            acc += M[i, j] * x[j] + G[i, j] * c[j]
-        out[i] = acc
-
-
-@njit(inline="always", **_cache)
-def _rate(A, x, c, out):
-    """out = A x + c."""
-    for i in range(5):
-        acc = c[i]
-        for j in range(5):
-            acc += A[i, j] * x[j]
-        out[i] = acc
+            A4[kA, 3, 0] += k * (a * Kp + b * wo * Jn)
+            A4[kA, 3, 3] += -k * a * KI
+            A4[kA, 3, 4] += -k * b
+            W[C + 3] += k * (Tm - g0)
 
 
 @njit(**_cache)
@@ -153,11 +143,12 @@ def _levels(A, h, Phi, Gam):
     return J
 
 
-@njit(inline="always", **_cache)
-def _flow(x, k, A4, c, delta, h, J, Phi4, Gam4, out, y, z):
-    """out = exact affine flow of x over delta (0 <= delta <= h) in mode table k."""
+@njit(**_cache)
+def _flow(W, src, dst, k, A4, delta, h, J, Phi4, Gam4):
+    """W[dst:dst+5] = exact affine flow of W[src:src+5] over delta (0 <= delta <= h)."""
+    Y, Z, T, C = W_Y, W_Z, W_T, W_C
     for i in range(5):
-        y[i] = x[i]
+        W[Y + i] = W[src + i]
     rem = delta
     dj = h
     for j in range(J + 1):
@@ -165,10 +156,10 @@ def _flow(x, k, A4, c, delta, h, J, Phi4, Gam4, out, y, z):
             for i in range(5):
                 acc = 0.0
                 for l in range(5):
-                    acc += Phi4[k, j, i, l] * y[l] + Gam4[k, j, i, l] * c[l]
-                z[i] = acc
+                    acc += Phi4[k, j, i, l] * W[Y + l] + Gam4[k, j, i, l] * W[C + l]
+                W[Z + i] = acc
             for i in range(5):
-                y[i] = z[i]
+                W[Y + i] = W[Z + i]
             rem -= dj
             if rem <= 1e-15 * h:
                 rem = 0.0
@@ -176,76 +167,77 @@ def _flow(x, k, A4, c, delta, h, J, Phi4, Gam4, out, y, z):
         dj *= 0.5
     if rem > 0.0:   # ‖A‖ rem <= 0.5: Taylor series of the affine flow on the vector
         for i in range(5):
-            acc = c[i]
+            acc = W[C + i]
             for l in range(5):
-                acc += A4[k, i, l] * y[l]
-            z[i] = acc * rem
+                acc += A4[k, i, l] * W[Y + l]
+            W[Z + i] = acc * rem
         for i in range(5):
-            y[i] += z[i]
+            W[Y + i] += W[Z + i]
         for n in range(2, 25):
             big, small = 0.0, 0.0
             for i in range(5):
                 acc = 0.0
                 for l in range(5):
-                    acc += A4[k, i, l] * z[l]
-                out[i] = acc * (rem / n)
+                    acc += A4[k, i, l] * W[Z + l]
+                W[T + i] = acc * (rem / n)
             for i in range(5):
-                z[i] = out[i]
-                y[i] += z[i]
-                big = max(big, abs(y[i]))
-                small = max(small, abs(z[i]))
+                W[Z + i] = W[T + i]
+                W[Y + i] += W[Z + i]
+                big = max(big, abs(W[Y + i]))
+                small = max(small, abs(W[Z + i]))
             if small <= 1e-17 * big:
                 break
     for i in range(5):
-        out[i] = y[i]
+        W[dst + i] = W[Y + i]
 
 
-@njit(inline="always", **_cache)
-def _tcmd(p, x, ref):
-    a, b = p[P_A], p[P_B]
-    return (a * (p[P_KP] * (ref - x[0]) + p[P_KI] * x[3])
-            + b * (x[4] - p[P_WO] * p[P_JN] * x[0]))
+@njit(**_cache)
+def _tcmd(p, W, xo, ref):
+    """Commanded torque a u + b d̂ at the state W[xo:xo+5]."""
+    return (p[P_A] * (p[P_KP] * (ref - W[xo]) + p[P_KI] * W[xo + 3])
+            + p[P_B] * (W[xo + 4] - p[P_WO] * p[P_JN] * W[xo]))
 
 
-@njit(inline="always", **_cache)
-def _switch_values(p, x, ref, T_L, T_hold, dz, sat, held, out, dout):
+@njit(**_cache)
+def _switch_values(p, W, xo, ref, dz, sat, held, fo, do):
     """Switching functions φ_k (event when φ_k goes from <= 0 to > 0) and their rates.
 
-    k = 0: dead zone leaves the current side / enters the upper one, k = 1: enters
-    the lower one, k = 2: limiter upper, k = 3: limiter lower. Inactive ones: -1, rate 0.
+    Written to W[fo:fo+4] and W[do:do+4]. k = 0: dead zone leaves the current side /
+    enters the upper one, k = 1: enters the lower one, k = 2: limiter upper, k = 3:
+    limiter lower. Inactive ones: -1 with rate 0.
     """
     bl, lim = p[P_BL], p[P_LIM]
-    th = x[2]
-    thd = x[0] - x[1]
+    th = W[xo + 2]
+    thd = W[xo] - W[xo + 1]
     for k in range(4):
-        out[k] = -1.0
-        dout[k] = 0.0
+        W[fo + k] = -1.0
+        W[do + k] = 0.0
     if bl > 0.0:
         if dz == 0:
-            out[0], dout[0] = th - bl, thd
-            out[1], dout[1] = -(th + bl), -thd
+            W[fo], W[do] = th - bl, thd
+            W[fo + 1], W[do + 1] = -(th + bl), -thd
         elif dz == 1:
-            out[0], dout[0] = -(th - bl), -thd
+            W[fo], W[do] = -(th - bl), -thd
         else:
-            out[0], dout[0] = th + bl, thd
+            W[fo], W[do] = th + bl, thd
     if not held and lim < np.inf:
         a, b, wo, Jn, Kp, KI = p[P_A], p[P_B], p[P_WO], p[P_JN], p[P_KP], p[P_KI]
-        T = _tcmd(p, x, ref)
+        T = _tcmd(p, W, xo, ref)
         Tm = T if sat == 0 else sat * lim
         Ts = p[P_KS] * (th - dz * bl) if dz != 0 else 0.0
         wMd = (Tm - Ts) / p[P_JM]
-        xId = ref - x[0]
+        xId = ref - W[xo]
         if sat != 0 and p[P_AW] > 0.0:
             xId += (Tm - T) / (a * Kp)
-        zd = wo * (Tm + wo * Jn * x[0] - x[4])
+        zd = wo * (Tm + wo * Jn * W[xo] - W[xo + 4])
         Td = a * (-Kp * wMd + KI * xId) + b * (zd - wo * Jn * wMd)
         if sat == 0:
-            out[2], dout[2] = T - lim, Td
-            out[3], dout[3] = -(T + lim), -Td
+            W[fo + 2], W[do + 2] = T - lim, Td
+            W[fo + 3], W[do + 3] = -(T + lim), -Td
         elif sat == 1:
-            out[2], dout[2] = -(T - lim), -Td
+            W[fo + 2], W[do + 2] = -(T - lim), -Td
         else:
-            out[2], dout[2] = T + lim, Td
+            W[fo + 2], W[do + 2] = T + lim, Td
 
 
 @njit(**_cache)
@@ -282,47 +274,49 @@ def _hermite_max(f0, f1, d0, d1, dt):
     return best_u * dt, best_f
 
 
-@njit(inline="always", **_cache)
-def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, c, key, x1, xm,
-             y, z, f0, d0, f1, d1, fm, dm):
-    """Integrate x over dt (<= h) in place, handling every mode switch.
+@njit(**_cache)
+def _advance(p, W, I, dt, ref, T_L, T_hold, A4, Phi4, Gam4, h):
+    """Integrate W[W_X:W_X+5] over dt (<= h), handling every mode switch.
 
-    mode = [dz, sat, held]; c and key: the affine term and the (dz, sat, T_L, T_hold) it was
-    built for; the rest is scratch. Returns the number of switches.
+    The mode lives in I; the affine term W[W_C:] and the key (dz, sat, T_L, T_hold) it was
+    built for in W[W_KEY:]. Returns the number of switches.
     """
+    X, X1, XM, F0, D0, F1, D1, FM = W_X, W_X1, W_XM, W_F0, W_D0, W_F1, W_D1, W_FM
+    KEY = W_KEY
     n_switch = 0
     remaining = dt
     while remaining > 0.0 and n_switch < 1000:
-        dz, sat, held = mode[0], mode[1], mode[2]
+        dz, sat, held = I[I_DZ], I[I_SAT], I[I_HELD]
         k = (2 if dz != 0 else 0) + (1 if (sat != 0 or held) else 0)
-        if tables[k] == 0:                     # lazily build the step table of this A
-            _build(p, 1 if dz != 0 else 0, 1 if sat != 0 else 0, held, 0.0, 0.0, 0.0, A4[k], xm)
-            J4[k] = _levels(A4[k], h, Phi4[k], Gam4[k])
-            tables[k] = 1
-            key[0] = np.nan
-        if key[0] != dz or key[1] != sat or key[2] != T_L or key[3] != T_hold:
-            _build(p, dz, sat, held, T_hold, ref, T_L, A4[4], c)
-            key[0], key[1], key[2], key[3] = dz, sat, T_L, T_hold
-        Jk = J4[k]
-        _flow(x, k, A4, c, remaining, h, Jk, Phi4, Gam4, x1, y, z)
-        _switch_values(p, x, ref, T_L, T_hold, dz, sat, held, f0, d0)
-        _switch_values(p, x1, ref, T_L, T_hold, dz, sat, held, f1, d1)
+        if I[I_TAB + k] == 0:                     # lazily build the step table of this A
+            _build(p, 1 if dz != 0 else 0, 1 if sat != 0 else 0, held, 0.0, 0.0, 0.0, A4, k, W)
+            I[I_J + k] = _levels(A4[k], h, Phi4[k], Gam4[k])
+            I[I_TAB + k] = 1
+            W[KEY] = np.nan
+        if W[KEY] != dz or W[KEY + 1] != sat or W[KEY + 2] != T_L or W[KEY + 3] != T_hold:
+            _build(p, dz, sat, held, T_hold, ref, T_L, A4, k, W)
+            W[KEY], W[KEY + 1], W[KEY + 2], W[KEY + 3] = dz, sat, T_L, T_hold
+        Jk = I[I_J + k]
+        _flow(W, X, X1, k, A4, remaining, h, Jk, Phi4, Gam4)
+        _switch_values(p, W, X, ref, dz, sat, held, F0, D0)
+        _switch_values(p, W, X1, ref, dz, sat, held, F1, D1)
         # earliest event among the active switching functions
         best_t, best_k = np.inf, -1
         for e in range(4):
-            if f0[e] == -1.0 and d0[e] == 0.0 and f1[e] == -1.0:
+            f0, d0, f1, d1 = W[F0 + e], W[D0 + e], W[F1 + e], W[D1 + e]
+            if f0 == -1.0 and d0 == 0.0 and f1 == -1.0:
                 continue                               # inactive
             lo, hi = 0.0, -1.0
-            flo, fhi = f0[e], f1[e]
-            if f1[e] > 0.0 and f0[e] <= 0.0:
+            flo, fhi = f0, f1
+            if f1 > 0.0 and f0 <= 0.0:
                 hi = remaining
-            elif f0[e] <= 0.0 and f1[e] <= 0.0 and d0[e] > 0.0 and d1[e] < 0.0:
-                tm, fmax = _hermite_max(f0[e], f1[e], d0[e], d1[e], remaining)
-                if fmax > -1e-3 * (abs(f0[e]) + abs(f1[e])):
-                    _flow(x, k, A4, c, tm, h, Jk, Phi4, Gam4, xm, y, z)
-                    _switch_values(p, xm, ref, T_L, T_hold, dz, sat, held, fm, dm)
-                    if fm[e] > 0.0:
-                        hi, fhi = tm, fm[e]
+            elif f0 <= 0.0 and f1 <= 0.0 and d0 > 0.0 and d1 < 0.0:
+                tm, fmax = _hermite_max(f0, f1, d0, d1, remaining)
+                if fmax > -1e-3 * (abs(f0) + abs(f1)):
+                    _flow(W, X, XM, k, A4, tm, h, Jk, Phi4, Gam4)
+                    _switch_values(p, W, XM, ref, dz, sat, held, FM, W_DM)
+                    if W[FM + e] > 0.0:
+                        hi, fhi = tm, W[FM + e]
             if hi < 0.0 or hi >= best_t:
                 continue
             # Illinois regula falsi on [lo, hi] with the exact flow
@@ -333,9 +327,9 @@ def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, c,
                 tt = lo - flo * (hi - lo) / (fhi - flo)
                 if not (lo < tt < hi):
                     tt = 0.5 * (lo + hi)
-                _flow(x, k, A4, c, tt, h, Jk, Phi4, Gam4, xm, y, z)
-                _switch_values(p, xm, ref, T_L, T_hold, dz, sat, held, fm, dm)
-                ft = fm[e]
+                _flow(W, X, XM, k, A4, tt, h, Jk, Phi4, Gam4)
+                _switch_values(p, W, XM, ref, dz, sat, held, FM, W_DM)
+                ft = W[FM + e]
                 if ft > 0.0:
                     hi, fhi = tt, ft
                     if side == 1:
@@ -349,55 +343,42 @@ def _advance(p, x, dt, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4, h, c,
             best_t, best_k = hi, e
         if best_k < 0:
             for i in range(5):
-                x[i] = x1[i]
+                W[X + i] = W[X1 + i]
             return n_switch
-        _flow(x, k, A4, c, best_t, h, Jk, Phi4, Gam4, xm, y, z)
+        _flow(W, X, XM, k, A4, best_t, h, Jk, Phi4, Gam4)
         for i in range(5):
-            x[i] = xm[i]
+            W[X + i] = W[XM + i]
         remaining -= best_t
         n_switch += 1
         if best_k == 0:
-            mode[0] = 1 if dz == 0 else 0
+            I[I_DZ] = 1 if dz == 0 else 0
         elif best_k == 1:
-            mode[0] = -1
+            I[I_DZ] = -1
         elif best_k == 2:
-            mode[1] = 1 if sat == 0 else 0
+            I[I_SAT] = 1 if sat == 0 else 0
         else:
-            mode[1] = -1
+            I[I_SAT] = -1
     return n_switch
 
 
 @njit(**_cache)
-def _initial_sat(p, x, ref):
-    lim = p[P_LIM]
-    if not lim < np.inf:
-        return 0
-    T = _tcmd(p, x, ref)
-    if T > lim:
-        return 1
-    if T < -lim:
-        return -1
-    return 0
-
-
-@njit(inline="always", **_cache)
-def _record(p, x, mode, ref, T_L, T_hold, rec, i):
-    Ks, bl = p[P_KS], p[P_BL]
-    T = _tcmd(p, x, ref)
-    if mode[2]:
+def _record(p, W, I, ref, T_L, T_hold, rec, i):
+    Ks, bl, X = p[P_KS], p[P_BL], W_X
+    T = _tcmd(p, W, X, ref)
+    if I[I_HELD]:
         Tm = T_hold
-    elif mode[1] != 0:
-        Tm = mode[1] * p[P_LIM]
+    elif I[I_SAT] != 0:
+        Tm = I[I_SAT] * p[P_LIM]
     else:
         Tm = T
-    dz = mode[0]
-    rec[0, i] = x[0]
-    rec[1, i] = x[1]
+    dz = I[I_DZ]
+    rec[0, i] = W[X]
+    rec[1, i] = W[X + 1]
     rec[2, i] = Tm
-    rec[3, i] = Ks * (x[2] - dz * bl) if dz != 0 else 0.0
-    rec[4, i] = x[4] - p[P_WO] * p[P_JN] * x[0]
+    rec[3, i] = Ks * (W[X + 2] - dz * bl) if dz != 0 else 0.0
+    rec[4, i] = W[X + 4] - p[P_WO] * p[P_JN] * W[X]
     rec[5, i] = T_L
-    rec[6, i] = x[2]
+    rec[6, i] = W[X + 2]
     rec[7, i] = T
 
 
@@ -408,38 +389,33 @@ def simulate_one(p, rec):
     t_end, t_d, Ts = p[P_TEND], p[P_TD], p[P_TS]
     h = t_end / n_steps
     ref, dist = p[P_REF], p[P_DIST]
-    A4 = np.zeros((5, 5, 5))          # four mode matrices + the current one
+    A4 = np.zeros((4, 5, 5))
     Phi4 = np.empty((4, N_LEVELS, 5, 5))
     Gam4 = np.empty((4, N_LEVELS, 5, 5))
-    J4 = np.zeros(4, dtype=np.int64)
-    tables = np.zeros(4, dtype=np.int64)
-    c, x1, xm, y, z = np.zeros(5), np.zeros(5), np.zeros(5), np.zeros(5), np.zeros(5)
-    f0, d0, f1, d1, fm, dm = (np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(4),
-                              np.zeros(4))
-    key = np.full(4, np.nan)
-    x = np.zeros(5)
+    W = np.zeros(N_W)
+    W[W_KEY] = np.nan
+    I = np.zeros(N_I, dtype=np.int64)
+    X = W_X
     held = 1 if Ts > 0.0 else 0
     T_L = dist if t_d <= 0.0 else 0.0
     load_done = t_d <= 0.0
-    mode = np.zeros(3, dtype=np.int64)
-    mode[0] = 0 if p[P_BL] > 0.0 else 1
-    mode[2] = held
+    I[I_DZ] = 0 if p[P_BL] > 0.0 else 1     # no backlash: always engaged (offset 0)
+    I[I_HELD] = held
+    lim = p[P_LIM]
     T_hold = 0.0
     next_sample = np.inf
-    wo, Jn, a, b, Kp, KI, lim = p[P_WO], p[P_JN], p[P_A], p[P_B], p[P_KP], p[P_KI], p[P_LIM]
+    wo, Jn, a, Kp = p[P_WO], p[P_JN], p[P_A], p[P_KP]
     ez = math.exp(-wo * Ts) if held else 0.0
-    if held:
-        next_sample = 0.0
-    else:
-        mode[1] = _initial_sat(p, x, ref)
+    if held:  # first sample at t = 0
+        T_hold = min(max(_tcmd(p, W, X, ref), -lim), lim)
+        next_sample = Ts
+    elif lim < np.inf:
+        T0 = _tcmd(p, W, X, ref)
+        I[I_SAT] = 1 if T0 > lim else (-1 if T0 < -lim else 0)
     scale = 1e8 * (1.0 + abs(ref) + abs(dist))
     diverged = np.inf
     t = 0.0
-    if held:  # first sample at t = 0
-        T = _tcmd(p, x, ref)
-        T_hold = min(max(T, -lim), lim)
-        next_sample = Ts
-    _record(p, x, mode, ref, T_L, T_hold, rec, 0)
+    _record(p, W, I, ref, T_L, T_hold, rec, 0)
     for k in range(n_steps):
         t_grid = (k + 1) * h
         while t < t_grid:
@@ -453,25 +429,24 @@ def simulate_one(p, rec):
                 else:
                     event = 3
             if t_next > t:
-                _advance(p, x, t_next - t, ref, T_L, T_hold, mode, tables, A4, Phi4, Gam4, J4,
-                         h, c, key, x1, xm, y, z, f0, d0, f1, d1, fm, dm)
+                _advance(p, W, I, t_next - t, ref, T_L, T_hold, A4, Phi4, Gam4, h)
             t = t_next
             if event == 1 or event == 3:
                 T_L = dist
                 load_done = True
-            if event == 2 or event == 3:
-                e = ref - x[0]
-                T = _tcmd(p, x, ref)
+            if event == 2 or event == 3:   # controller sample: PI and observer update, ZOH
+                e = ref - W[X]
+                T = _tcmd(p, W, X, ref)
                 Th = min(max(T, -lim), lim)
-                x[3] += Ts * e
+                W[X + 3] += Ts * e
                 if p[P_AW] > 0.0:
-                    x[3] += Ts * (Th - T) / (a * Kp)
-                x[4] = ez * x[4] + (1.0 - ez) * (Th + wo * Jn * x[0])
+                    W[X + 3] += Ts * (Th - T) / (a * Kp)
+                W[X + 4] = ez * W[X + 4] + (1.0 - ez) * (Th + wo * Jn * W[X])
                 T_hold = Th
                 next_sample += Ts
         ok = True
         for i in range(5):
-            if not (abs(x[i]) < scale):
+            if not (abs(W[X + i]) < scale):
                 ok = False
         if not ok:
             diverged = t
@@ -479,7 +454,7 @@ def simulate_one(p, rec):
                 for ch in range(N_REC):
                     rec[ch, j] = np.nan
             break
-        _record(p, x, mode, ref, T_L, T_hold, rec, k + 1)
+        _record(p, W, I, ref, T_L, T_hold, rec, k + 1)
     return diverged
 
 
