@@ -1,13 +1,15 @@
-"""twomass dashboard (placeholder until the dashboard issue lands): served by `panel serve app/`."""
+"""twomass dashboard entry point: ``panel serve app/`` serves it at /app."""
+import logging
+
 import panel as pn
 
-import twomass as tm
+from twomass_app.dashboard import Dashboard
 
-pn.extension()
+pn.extension(notifications=False)
+logging.getLogger("twomass.app").setLevel(logging.INFO)
 
-_d = tm.design_fast(tm.TwoMassPlant.normalized(1.0))
-pn.Column(
-    "# twomass",
-    f"Fast-observer design for R0 = 1: K = {_d.K:.4g}, H = {_d.H:.4g}, "
-    f"Kp = {_d.Kp:.4g}, KI = {_d.KI:.4g}. The interactive dashboard is on its way.",
-).servable(title="twomass")
+dashboard = Dashboard()
+if pn.state.session_args:
+    dashboard.load_query(pn.state.session_args)
+pn.state.onload(dashboard.page_loaded)
+dashboard.servable(title="twomass: fast vs slow disturbance observer")

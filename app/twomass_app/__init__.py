@@ -1,0 +1,1 @@
+"""The twomass dashboard (Panel + Bokeh). Served by ``panel serve app/``."""

@@ -1,0 +1,154 @@
+"""Bokeh figures of one observer column; created once, updated by assigning source data."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from bokeh.models import ColumnDataSource, DataRange1d, HoverTool, Range1d, Span
+from bokeh.plotting import figure
+
+COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
+          "ref": "#2ca02c", "M": "#ff7f0e", "L": "#1f77b4", "Ts": "#8c564b", "dhat": "#17becf"}
+TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+DAMPING = (0.2, 0.5, 0.7)
+
+
+def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **kw):
+    f = figure(title=title, height=height, sizing_mode="stretch_width", tools=TOOLS,
+               x_axis_type=x_axis_type, x_range=x_range if x_range is not None else DataRange1d(),
+               y_range=y_range if y_range is not None else DataRange1d(), **kw)
+    f.toolbar.logo = None
+    return f
+
+
+def _line(f, src, x, y, label, color, dash="solid", width=2):
+    r = f.line(x, y, source=src, color=color, line_dash=dash, line_width=width,
+               legend_label=label, name=label)
+    return r
+
+
+def _hover(f, renderers, xname, xcol):
+    f.add_tools(HoverTool(renderers=renderers, tooltips=[("", "$name"), (xname, f"@{xcol}{{0.000}}"),
+                                                         ("value", "$y{0.0000}")]))
+
+
+def _legend(f):
+    f.legend.click_policy = "hide"
+    f.legend.location = "top_right"
+    f.legend.label_text_font_size = "8pt"
+    f.legend.background_fill_alpha = 0.6
+
+
+class ObserverFigures:
+    """Sources and figures of one observer (``fast`` or ``slow``).
+
+    Sources are named ``time_<obs>``, ``freq_<obs>``, ``poles_nominal_<obs>`` and
+    ``poles_real_<obs>`` so that browser tests can find them.
+    """
+
+    def __init__(self, observer: str, ranges: dict):
+        o = observer
+        color = COLORS[o]
+        self.observer = o
+        self.time = ColumnDataSource(name=f"time_{o}", data={})
+        self.freq = ColumnDataSource(name=f"freq_{o}", data={})
+        self.pole_nom = ColumnDataSource(name=f"poles_nominal_{o}", data={"x": [], "y": []})
+        self.pole_real = ColumnDataSource(name=f"poles_real_{o}", data={"x": [], "y": []})
+        label = "fast observer" if o == "fast" else "slow observer"
+
+        # plant seen by the PI (Bode)
+        self.plant_mag = _fig(f"{label}: plant T_M' → ω_M (dB)", x_range=ranges["w"],
+                              x_axis_type="log")
+        r1 = _line(self.plant_mag, self.freq, "w", "bare_db", "without observer", COLORS["bare"])
+        r2 = _line(self.plant_mag, self.freq, "w", "obs_db", "with observer", color)
+        _hover(self.plant_mag, [r1, r2], "ω", "w")
+        self.plant_phase = _fig("phase (deg)", x_range=ranges["w"], x_axis_type="log", height=170)
+        r3 = _line(self.plant_phase, self.freq, "w", "bare_deg", "without observer", COLORS["bare"])
+        r4 = _line(self.plant_phase, self.freq, "w", "obs_deg", "with observer", color)
+        _hover(self.plant_phase, [r3, r4], "ω", "w")
+        self.marks = []
+        for f in (self.plant_mag, self.plant_phase):
+            for name, dash in (("ω_a", "dashed"), ("ω_r", "dotted")):
+                s = Span(location=1.0, dimension="height", line_color="black", line_dash=dash,
+                         line_alpha=0.6, name=name)
+                f.add_layout(s)
+                self.marks.append((name, s))
+            _legend(f)
+        self.plant_mag.xaxis.axis_label = "ω (rad/s); dashed ω_a, dotted ω_r"
+
+        # closed loop
+        self.closed = _fig(f"{label}: closed loop (dB)", x_range=ranges["w"], x_axis_type="log")
+        rs = [_line(self.closed, self.freq, "w", "ref_db", "ω_ref → ω_L", color),
+              _line(self.closed, self.freq, "w", "load_db", "T_L → ω_L", COLORS["M"]),
+              _line(self.closed, self.freq, "w", "pi_ref_db", "PI: ω_ref → ω_L", COLORS["pi"],
+                    "dashed", 1),
+              _line(self.closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
+                    "dashed", 1)]
+        _hover(self.closed, rs, "ω", "w")
+        _legend(self.closed)
+
+        # poles
+        self.pole_fig = _fig(f"{label}: closed-loop poles", height=260, match_aspect=False)
+        rn = self.pole_fig.scatter("x", "y", source=self.pole_nom, marker="circle", size=8,
+                                   fill_alpha=0.2, color=color, legend_label="nominal design",
+                                   name="nominal")
+        rr = self.pole_fig.scatter("x", "y", source=self.pole_real, marker="x", size=10,
+                                   line_width=2, color="black", legend_label="real plant",
+                                   name="real")
+        for z in DAMPING:
+            ang = math.pi - math.acos(z)
+            for a in (ang, -ang):
+                self.pole_fig.ray(x=[0], y=[0], length=0, angle=[a], line_color="gray",
+                                  line_alpha=0.4, line_dash="dotted")
+        self.pole_fig.add_layout(Span(location=0, dimension="height", line_color="black",
+                                      line_alpha=0.5))
+        self.pole_fig.add_tools(HoverTool(renderers=[rn, rr], tooltips=[
+            ("", "$name"), ("Re", "@x{0.0000}"), ("Im", "@y{0.0000}")]))
+        self.pole_fig.xaxis.axis_label = "Re (rad/s); dotted: damping 0.2, 0.5, 0.7"
+        _legend(self.pole_fig)
+        self.pole_fig.legend.location = "top_left"
+
+        # time responses
+        self.speed = _fig(f"{label}: speeds", x_range=ranges["t"], y_range=ranges["speed"])
+        rs = [_line(self.speed, self.time, "t", "omega_ref", "ω_ref", COLORS["ref"], "dashed", 1),
+              _line(self.speed, self.time, "t", "omega_M", "ω_M", COLORS["M"]),
+              _line(self.speed, self.time, "t", "omega_L", "ω_L", COLORS["L"]),
+              _line(self.speed, self.time, "t", "pi_omega_L", "PI: ω_L", COLORS["pi"], "dashed", 1)]
+        _hover(self.speed, rs, "t", "t")
+        _legend(self.speed)
+        self.torque = _fig(f"{label}: torques", x_range=ranges["t"], y_range=ranges["torque"])
+        rs = [_line(self.torque, self.time, "t", "T_M", "T_M", COLORS["M"]),
+              _line(self.torque, self.time, "t", "T_s", "T_s", COLORS["Ts"]),
+              _line(self.torque, self.time, "t", "d_hat", "d̂", COLORS["dhat"], "dotted", 1),
+              _line(self.torque, self.time, "t", "pi_T_M", "PI: T_M", COLORS["pi"], "dashed", 1)]
+        _hover(self.torque, rs, "t", "t")
+        self.limits = [Span(location=v, dimension="width", line_color="red", line_dash="dashed",
+                            line_alpha=0.7) for v in (1.2, -1.2)]
+        for s in self.limits:
+            self.torque.add_layout(s)
+        self.torque.xaxis.axis_label = "t (s); red dashed: torque limit"
+        _legend(self.torque)
+        for f in (self.speed, self.torque):
+            f.legend.location = "bottom_right"
+
+    def update(self, res) -> None:
+        """Assign new data (call inside ``pn.io.hold()``)."""
+        o = self.observer
+        self.time.data = res.time[o]
+        self.freq.data = res.freq[o]
+        self.pole_nom.data = res.poles[o]["nominal"]
+        self.pole_real.data = res.poles[o]["real"]
+        for name, span in self.marks:
+            span.location = res.marks["omega_a" if name == "ω_a" else "omega_r"]
+        lim = res.marks["torque_limit"]
+        for span, sign in zip(self.limits, (1, -1)):
+            span.visible = math.isfinite(lim)
+            if math.isfinite(lim):
+                span.location = sign * lim
+        self.pole_fig.title.text = f"{'fast' if o == 'fast' else 'slow'} observer poles: {res.verdict[o]}"
+
+
+def shared_ranges() -> dict:
+    """Ranges shared by both observer columns (linked zoom)."""
+    return {"w": DataRange1d(), "t": DataRange1d(), "speed": DataRange1d(),
+            "torque": DataRange1d()}

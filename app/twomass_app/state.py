@@ -1,0 +1,166 @@
+"""The dashboard's single source of truth, and its 1:1 mapping to the URL query.
+
+:class:`DashboardState` has one parameter per :class:`twomass.Scenario` field (except
+``observer``: the app always computes both observers) plus ``view``. The URL query holds
+*all* of them, always (:func:`to_query`); :func:`parse_query` applies a query field by
+field, so one bad value never spoils the others, and reports what it ignored.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from urllib.parse import parse_qs, urlencode
+
+import param
+
+import twomass as tm
+from twomass.scenario import BOUNDS
+
+VIEWS = ("both", "fast", "slow")
+_DEFAULT = tm.Scenario()
+#: Query keys, in URL order: the Scenario fields (minus observer) and the view.
+FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
+QUERY_KEYS = FIELDS + ("view",)
+MAX_NOTICE_VALUE = 40
+
+
+def _number(name, label, doc, soft=None, step=None):
+    lo, hi = BOUNDS[name]
+    return param.Number(getattr(_DEFAULT, name), bounds=(lo, hi), softbounds=soft, step=step,
+                        label=label, doc=doc)
+
+
+class DashboardState(param.Parameterized):
+    """Every input of the dashboard (mirrors twomass.Scenario 1:1, plus the view)."""
+
+    inertia_ratio = _number("inertia_ratio", "Inertia ratio R0 = J_L/J_M", "eq. (5)")
+    J_total = _number("J_total", "J_M + J_L", "total inertia (eq. 1)")
+    K_s = _number("K_s", "Shaft stiffness K_s", "eq. (2)")
+    err_JM = _number("err_JM", "Motor inertia error", "real = nominal (1 + err)", step=0.01)
+    err_JL = _number("err_JL", "Load inertia error", "real = nominal (1 + err)", step=0.01)
+    err_Ks = _number("err_Ks", "Shaft stiffness error", "real = nominal (1 + err)", step=0.01)
+    backlash = _number("backlash", "Backlash b (±)", "dead zone of the shaft twist",
+                       soft=(0.0, 0.1), step=0.001)
+    torque_limit = param.Number(_DEFAULT.torque_limit, bounds=(BOUNDS["torque_limit"][0], math.inf),
+                                softbounds=(0.2, 5.0), step=0.05, label="Torque limit",
+                                doc="±limit of T_M; inf = off")
+    ref_step = _number("ref_step", "Speed reference step", "at t = 0", soft=(-2, 2), step=0.05)
+    disturbance_step = _number("disturbance_step", "Load torque step", "T_L", soft=(-2, 2),
+                               step=0.05)
+    disturbance_time = _number("disturbance_time", "Load step time", "s", soft=(0, 100), step=0.5)
+    t_end = _number("t_end", "Simulated time", "s", soft=(5, 200), step=1.0)
+    fast_cutoff_ratio = _number("fast_cutoff_ratio", "Fast observer cut-off / ω_r",
+                                "ω_o = ratio · ω_r (eq. 3)", soft=(2, 100), step=1.0)
+    slow_r = param.Number(None, allow_None=True, bounds=BOUNDS["slow_r"], softbounds=(0.1, 20),
+                          step=0.05, label="Slow observer r", doc="None: r = p = 1 + R0 (eq. 38)")
+    anti_windup = param.Boolean(False, label="Anti-windup")
+    sample_time = _number("sample_time", "Controller sample time", "0 = continuous",
+                          soft=(0, 0.2), step=0.005)
+    view = param.Selector(default="both", objects=list(VIEWS), label="Show")
+
+    def scenario(self, observer: str = "fast") -> tm.Scenario:
+        """The twomass.Scenario of this state for one observer (may raise ValueError)."""
+        return tm.Scenario(observer=observer, **{name: getattr(self, name) for name in FIELDS})
+
+    def values(self) -> dict:
+        """Field values (query keys -> python values)."""
+        return {name: getattr(self, name) for name in QUERY_KEYS}
+
+
+def _format(name, value) -> str:
+    if name == "torque_limit" and math.isinf(value):
+        return "off"
+    if name == "slow_r" and value is None:
+        return "p"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def to_query(values: dict) -> str:
+    """The full query string (without '?') for a dict of field values."""
+    return urlencode([(k, _format(k, values[k])) for k in QUERY_KEYS])
+
+
+def _shown(text: str) -> str:
+    text = text if len(text) <= MAX_NOTICE_VALUE else text[:MAX_NOTICE_VALUE] + "…"
+    return repr(text)
+
+
+def _parse_value(state_cls, name, text):
+    """Returns (value, note); value None with a note means: keep the default."""
+    p = state_cls.param[name]
+    t = text.strip()
+    if name == "view":
+        return (t, None) if t in VIEWS else (None, f"view={_shown(text)} is not one of "
+                                             f"{', '.join(VIEWS)}")
+    if name == "anti_windup":
+        if t.lower() in ("true", "1", "yes", "on"):
+            return True, None
+        if t.lower() in ("false", "0", "no", "off"):
+            return False, None
+        return None, f"anti_windup={_shown(text)} is not true/false"
+    if name == "torque_limit" and t.lower() in ("off", "inf", "none"):
+        return math.inf, None
+    if name == "slow_r" and t.lower() in ("p", "", "none", "default"):
+        return "p", None
+    try:
+        v = float(t)
+    except ValueError:
+        return None, f"{name}={_shown(text)} is not a number"
+    if not math.isfinite(v):
+        return None, f"{name}={_shown(text)} is not finite"
+    lo, hi = p.bounds
+    if v < lo or v > hi:
+        c = min(max(v, lo), hi)
+        return c, f"{name}={_shown(text)} is outside [{lo:g}, {hi:g}]; using {c:g}"
+    return v, None
+
+
+def parse_query(query) -> tuple[dict, list[str]]:
+    """Values from a URL query, field by field, and notices for what was not used as given.
+
+    Parameters
+    ----------
+    query : str or dict
+        A query string (with or without '?') or ``{key: [values]}`` (str or bytes).
+
+    Returns
+    -------
+    values, notices : dict, list of str
+        Only the keys that parsed (clamped where out of range; ``slow_r`` may be
+        ``None`` for p); one notice per ignored or changed field.
+    """
+    if isinstance(query, str):
+        items = parse_qs(query.lstrip("?"), keep_blank_values=True)
+    else:
+        items = {(k.decode() if isinstance(k, bytes) else k):
+                 [v.decode(errors="replace") if isinstance(v, bytes) else v for v in vs]
+                 for k, vs in query.items()}
+    values, notices = {}, []
+    for key, texts in items.items():
+        if key not in QUERY_KEYS:
+            notices.append(f"unknown key {_shown(key)} ignored")
+            continue
+        if len(texts) != 1:
+            notices.append(f"{key} given {len(texts)} times; using the default")
+            continue
+        value, note = _parse_value(DashboardState, key, texts[0])
+        if note:
+            notices.append(note + ("" if value is not None else "; using the default"))
+        if value is not None:
+            values[key] = None if value == "p" else value
+    return values, notices
+
+
+def apply_values(state: DashboardState, values: dict) -> list[str]:
+    """Set values one by one (a rejected one keeps its old value); returns notices."""
+    notices = []
+    for key, value in values.items():
+        try:
+            setattr(state, key, value)
+        except (ValueError, TypeError) as exc:  # param's own checks (should not happen)
+            notices.append(f"{key}: {str(exc)[:80]}")
+    return notices
