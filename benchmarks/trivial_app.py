@@ -1,0 +1,14 @@
+"""Baseline for bench_app.py: one slider, one line (the floor of any Panel update latency)."""
+import numpy as np
+import panel as pn
+from bokeh.models import ColumnDataSource
+from bokeh.plotting import figure
+
+pn.extension()
+x = np.linspace(0, 50, 2001)
+src = ColumnDataSource(name="trivial", data={"x": x, "y": np.sin(x)})
+fig = figure(height=300, sizing_mode="stretch_width")
+fig.line("x", "y", source=src)
+slider = pn.widgets.FloatSlider(name="a", start=0, end=1, step=0.01, value=0.2)
+slider.param.watch(lambda e: src.data.update(y=np.sin(x * (1 + e.new))), "value")
+pn.Column(slider, pn.pane.Bokeh(fig)).servable()
