@@ -64,13 +64,12 @@ def reference(scenario, t_eval, *, method="DOP853", rtol=1e-13, atol=1e-14):
             continue
         mask = (t_eval >= t0) & (t_eval <= t1)
         sol = solve_ivp(rhs, (t0, t1), x, method=method, rtol=rtol, atol=atol,
-                        t_eval=t_eval[mask], args=(T_L,))
+                        dense_output=True, args=(T_L,))
         if not sol.success:
             raise RuntimeError(sol.message)
-        out[:, mask] = sol.y[:2]
-        x = solve_ivp(rhs, (t0, t1), x, method=method, rtol=rtol, atol=atol,
-                      args=(T_L,)).y[:, -1] if sol.y.shape[1] == 0 or sol.t[-1] != t1 \
-            else sol.y[:, -1]
+        if mask.any():
+            out[:, mask] = sol.sol(t_eval[mask])[:2]
+        x = sol.y[:, -1]
     return out
 
 

@@ -317,14 +317,17 @@ def _advance(p, W, I, dt, ref, T_L, T_hold, A4, Phi4, Gam4, h):
                     _switch_values(p, W, XM, ref, dz, sat, held, FM, W_DM)
                     if W[FM + e] > 0.0:
                         hi, fhi = tm, W[FM + e]
-            if hi < 0.0 or hi >= best_t:
+            if hi < 0.0:
                 continue
-            # Illinois regula falsi on [lo, hi] with the exact flow
+            # Illinois regula falsi on [lo, hi] with the exact flow; a step that does not
+            # halve the bracket is followed by a bisection, so 2 x 45 iterations always suffice
             side = 0
-            for it in range(60):
+            width = hi - lo
+            bisect = False
+            for it in range(200):
                 if hi - lo <= 1e-13 * remaining:
                     break
-                tt = lo - flo * (hi - lo) / (fhi - flo)
+                tt = 0.5 * (lo + hi) if bisect else lo - flo * (hi - lo) / (fhi - flo)
                 if not (lo < tt < hi):
                     tt = 0.5 * (lo + hi)
                 _flow(W, X, XM, k, A4, tt, h, Jk, Phi4, Gam4)
@@ -340,6 +343,10 @@ def _advance(p, W, I, dt, ref, T_L, T_hold, A4, Phi4, Gam4, h):
                     if side == -1:
                         fhi *= 0.5
                     side = -1
+                bisect = (hi - lo) > 0.5 * width
+                width = hi - lo
+            if hi >= best_t:
+                continue
             best_t, best_k = hi, e
         if best_k < 0:
             for i in range(5):
@@ -383,6 +390,21 @@ def _record(p, W, I, ref, T_L, T_hold, rec, i):
 
 
 @njit(**_cache)
+def _sample(p, W, ref, Ts, ez):
+    """Sampled controller at one instant: returns the held torque, updates x_I and z."""
+    X, lim = W_X, p[P_LIM]
+    e = ref - W[X]
+    T = _tcmd(p, W, X, ref)
+    Th = min(max(T, -lim), lim)
+    W[X + 3] += Ts * e                                  # x_I(k+1) = x_I(k) + Ts e(k)
+    if p[P_AW] > 0.0:
+        W[X + 3] += Ts * (Th - T) / (p[P_A] * p[P_KP])
+    wo, Jn = p[P_WO], p[P_JN]
+    W[X + 4] = ez * W[X + 4] + (1.0 - ez) * (Th + wo * Jn * W[X])   # exact ZOH of the filter
+    return Th
+
+
+@njit(**_cache)
 def simulate_one(p, rec):
     """Run one scenario; fills rec (N_REC x (n_steps+1)); returns the divergence time or inf."""
     n_steps = int(p[P_NSTEP])
@@ -404,10 +426,11 @@ def simulate_one(p, rec):
     lim = p[P_LIM]
     T_hold = 0.0
     next_sample = np.inf
-    wo, Jn, a, Kp = p[P_WO], p[P_JN], p[P_A], p[P_KP]
-    ez = math.exp(-wo * Ts) if held else 0.0
+    ez = math.exp(-p[P_WO] * Ts) if held else 0.0
+    n_sample = 0
     if held:  # first sample at t = 0
-        T_hold = min(max(_tcmd(p, W, X, ref), -lim), lim)
+        T_hold = _sample(p, W, ref, Ts, ez)
+        n_sample = 1
         next_sample = Ts
     elif lim < np.inf:
         T0 = _tcmd(p, W, X, ref)
@@ -423,27 +446,21 @@ def simulate_one(p, rec):
             event = 0
             if not load_done and t_d <= t_next:
                 t_next, event = t_d, 1
-            if held and next_sample <= t_next:
-                if next_sample < t_next or event == 0:
+            if held and next_sample <= t_next + 1e-9 * h:   # a sample on the grid point is on it
+                if next_sample < t_next - 1e-9 * h:
                     t_next, event = next_sample, 2
                 else:
-                    event = 3
+                    event = 3 if event == 1 else 2
             if t_next > t:
                 _advance(p, W, I, t_next - t, ref, T_L, T_hold, A4, Phi4, Gam4, h)
             t = t_next
             if event == 1 or event == 3:
                 T_L = dist
                 load_done = True
-            if event == 2 or event == 3:   # controller sample: PI and observer update, ZOH
-                e = ref - W[X]
-                T = _tcmd(p, W, X, ref)
-                Th = min(max(T, -lim), lim)
-                W[X + 3] += Ts * e
-                if p[P_AW] > 0.0:
-                    W[X + 3] += Ts * (Th - T) / (a * Kp)
-                W[X + 4] = ez * W[X + 4] + (1.0 - ez) * (Th + wo * Jn * W[X])
-                T_hold = Th
-                next_sample += Ts
+            if event == 2 or event == 3:
+                T_hold = _sample(p, W, ref, Ts, ez)
+                n_sample += 1
+                next_sample = n_sample * Ts
         ok = True
         for i in range(5):
             if not (abs(W[X + i]) < scale):
@@ -459,61 +476,90 @@ def simulate_one(p, rec):
 
 
 @njit(**_cache)
+def _last_outside(x, lo, hi, target, band):
+    """Index of the last sample in [lo, hi) with |x - target| > band, or -1."""
+    last = -1
+    for i in range(lo, hi):
+        if abs(x[i] - target) > band:
+            last = i
+    return last
+
+
+@njit(**_cache)
+def _rms_dev(t, w_L, w_M, ref, t0, t1):
+    """RMS over [t0, t1) of the larger deviation of ω_L, ω_M from their own window mean."""
+    mL, mM, cnt = 0.0, 0.0, 0
+    for i in range(t.size):
+        if t0 <= t[i] < t1:
+            mL += w_L[i]
+            mM += w_M[i]
+            cnt += 1
+    if cnt == 0:
+        return 0.0
+    mL /= cnt
+    mM /= cnt
+    sL, sM = 0.0, 0.0
+    for i in range(t.size):
+        if t0 <= t[i] < t1:
+            sL += (w_L[i] - mL) ** 2
+            sM += (w_M[i] - mM) ** 2
+    return math.sqrt(max(sL, sM) / cnt)
+
+
+@njit(**_cache)
 def metrics(t, w_L, w_M, T_M, ref, dist, t_d, lim, diverged, out):
     """Metrics from sampled signals (see :func:`twomass.simulate.compute_metrics`)."""
-    n = t.size
-    t_end = t[n - 1]
-    err_ref = 0.02 * abs(ref)
-    overshoot = 0.0
-    settle = 0.0
-    sgn = 1.0 if ref >= 0 else -1.0
-    last_out = -1.0
+    n_all = t.size
+    t_end = t[n_all - 1]
+    n = n_all                       # valid prefix (a diverged run is NaN from there on)
+    for i in range(n_all):
+        if not (np.isfinite(w_L[i]) and np.isfinite(w_M[i]) and np.isfinite(T_M[i])):
+            n = i
+            break
+    broken = n < n_all or diverged < np.inf
+    band = 0.02 * abs(ref)
     pre_end = n
     for i in range(n):
         if t[i] >= t_d:
             pre_end = i
             break
+    # reference step: overshoot and 2 % settling before the load step
+    overshoot, settle = 0.0, 0.0
     if ref != 0.0:
+        sgn = 1.0 if ref > 0 else -1.0
         for i in range(pre_end):
-            ov = sgn * (w_L[i] - ref) / abs(ref)
-            if ov > overshoot:
-                overshoot = ov
-            if abs(w_L[i] - ref) > err_ref:
-                last_out = i
-        if last_out < 0:
+            overshoot = max(overshoot, sgn * (w_L[i] - ref) / abs(ref))
+        last = _last_outside(w_L, 0, pre_end, ref, band)
+        if broken and pre_end == n:
+            settle = np.inf                     # diverged before the load step
+        elif last < 0:
             settle = 0.0
-        elif last_out >= pre_end - 1:
+        elif last >= pre_end - 1:
             settle = np.inf
         else:
-            settle = t[int(last_out) + 1]
-    # load step
-    dip = 0.0
-    recovery = 0.0
+            settle = t[last + 1]
+    # load step: dip below the speed at the step and 2 % recovery
+    dip, recovery = 0.0, 0.0
     if dist != 0.0 and pre_end < n:
-        i0 = max(pre_end - 1, 0)
-        base = w_L[pre_end] if t[pre_end] == t_d else w_L[i0]
+        base = w_L[pre_end] if t[pre_end] == t_d or pre_end == 0 else w_L[pre_end - 1]
         sd = 1.0 if dist > 0 else -1.0
         for i in range(pre_end, n):
-            dd = sd * (base - w_L[i])
-            if dd > dip:
-                dip = dd
-        band = err_ref if ref != 0.0 else 0.02 * dip
-        last = -1
-        for i in range(pre_end, n):
-            if abs(w_L[i] - ref) > band:
-                last = i
-        if dip == 0.0 or last < 0:
+            dip = max(dip, sd * (base - w_L[i]))
+        rband = band if ref != 0.0 else 0.02 * dip
+        last = _last_outside(w_L, pre_end, n, ref, rband)
+        if broken:
+            recovery = np.inf
+        elif dip == 0.0 or last < 0:
             recovery = 0.0
         elif last >= n - 1:
             recovery = np.inf
         else:
             recovery = t[last + 1] - t_d
-    peak = 0.0
-    sat_time = 0.0
-    iae = 0.0
+    elif dist != 0.0 and broken:
+        recovery = np.inf
+    peak, sat_time, iae = 0.0, 0.0, 0.0
     for i in range(n):
-        if abs(T_M[i]) > peak:
-            peak = abs(T_M[i])
+        peak = max(peak, abs(T_M[i]))
     for i in range(n - 1):
         dt = t[i + 1] - t[i]
         iae += 0.5 * dt * (abs(ref - w_L[i]) + abs(ref - w_L[i + 1]))
@@ -521,38 +567,39 @@ def metrics(t, w_L, w_M, T_M, ref, dist, t_d, lim, diverged, out):
             s0 = 1.0 if abs(T_M[i]) >= lim * (1 - 1e-12) else 0.0
             s1 = 1.0 if abs(T_M[i + 1]) >= lim * (1 - 1e-12) else 0.0
             sat_time += 0.5 * dt * (s0 + s1)
-    # stability: divergence, sustained oscillation or drift in the tail
-    stable = 1.0
-    if diverged < np.inf or not np.isfinite(iae):
-        stable = 0.0
-    else:
+    if broken:
+        iae = np.inf
+    # stability: divergence, or an oscillation in the tail that does not decay
+    # (RMS over the last window >= 90 % of the window before), or a mean error there
+    stable = 0.0 if broken else 1.0
+    if not broken:
         scale = 0.0
         for i in range(n):
-            v = abs(ref - w_L[i])
-            if v > scale:
-                scale = v
+            scale = max(scale, abs(ref - w_L[i]))
         if scale > 0.0:
-            t_start = max(t_d, 0.0) if t_d < t_end else 0.0
-            W = min(0.1 * t_end, 0.5 * (t_end - t_start))
+            t_start = t_d if t_d < t_end else 0.0
+            W = min(0.2 * t_end, 0.5 * (t_end - t_start))
             if W <= 0.0:
-                W = 0.1 * t_end
-            a2max, a2min, a1max, a1min = -np.inf, np.inf, -np.inf, np.inf
-            b2max, b2min, b1max, b1min = -np.inf, np.inf, -np.inf, np.inf
+                W = 0.2 * t_end
+            A2 = _rms_dev(t, w_L, w_M, ref, t_end - W, t_end + 1.0)
+            A1 = _rms_dev(t, w_L, w_M, ref, t_end - 2 * W, t_end - W)
+            if A2 > 1e-3 * scale and A2 >= 0.9 * A1:
+                stable = 0.0
+            if A2 > 1e-3 * scale and lim < np.inf:
+                # still hitting the limiter and not decaying over the last two half windows:
+                # a saturation-bounded limit cycle (a slow saturated recovery decays)
+                B2 = _rms_dev(t, w_L, w_M, ref, t_end - 0.5 * W, t_end + 1.0)
+                B1 = _rms_dev(t, w_L, w_M, ref, t_end - W, t_end - 0.5 * W)
+                if B2 >= 0.9 * B1:
+                    for i in range(n):
+                        if t[i] >= t_end - 0.5 * W and abs(T_M[i]) >= lim * (1 - 1e-12):
+                            stable = 0.0
+                            break
             mean_err, cnt = 0.0, 0
             for i in range(n):
                 if t[i] >= t_end - W:
-                    a2max, a2min = max(a2max, w_M[i]), min(a2min, w_M[i])
-                    b2max, b2min = max(b2max, w_L[i]), min(b2min, w_L[i])
                     mean_err += w_L[i] - ref
                     cnt += 1
-                elif t[i] >= t_end - 2 * W:
-                    a1max, a1min = max(a1max, w_M[i]), min(a1min, w_M[i])
-                    b1max, b1min = max(b1max, w_L[i]), min(b1min, w_L[i])
-            A2 = max(a2max - a2min, b2max - b2min)
-            A1 = max(a1max - a1min, b1max - b1min) if a1max > -np.inf else A2
-            tol = 1e-3 * scale
-            if A2 > tol and A2 >= 0.9 * A1:
-                stable = 0.0
             if cnt > 0 and abs(mean_err / cnt) > 0.1 * scale:
                 stable = 0.0
     out[0] = overshoot

@@ -218,9 +218,15 @@ def compute_metrics(t, omega_L, omega_M, T_M, *, ref_step: float, disturbance_st
         step to re-enter ±2 % of |ref_step| for good; ``inf`` if never),
         ``peak_torque`` (max |T_M|), ``saturation_fraction`` (time at the limit /
         duration), ``iae`` (∫|ω_ref - ω_L| dt) and ``stable`` (False on
-        divergence, on an oscillation in the last 10 % of the run that has not
-        decayed below 90 % of the 10 % before, or on a mean error there above
-        10 % of the largest error).
+        divergence, on an oscillation in the tail that does not decay: the RMS
+        deviation of ω_L or ω_M from its window mean over the last window
+        W = min(20 % of the run, half the time after the load step) is above
+        1e-3 of the largest error and either at least 90 % of the window before
+        or, with torque at the limit in its last half, at least 90 % over the last
+        two half windows (a saturation-bounded limit cycle);
+        or on a mean error in the last window above 10 % of the largest error).
+        After a divergence the metrics use the samples before it; ``iae``,
+        and the settling or recovery time cut off by it, are ``inf``.
     """
     arrays = [np.ascontiguousarray(a, dtype=float) for a in (t, omega_L, omega_M, T_M)]
     if len({a.size for a in arrays}) != 1 or arrays[0].size < 2:

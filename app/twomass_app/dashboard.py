@@ -77,7 +77,8 @@ class Dashboard(pn.viewable.Viewer):
         self.figs["fast"].speed.tags = [self.url_source]   # carries the source into the document
         self.notice = pn.pane.Alert("", alert_type="warning", visible=False,
                                     sizing_mode="stretch_width")
-        self.gains = {o: pn.pane.HTML("", sizing_mode="stretch_width") for o in OBSERVERS}
+        self.gains = {o: pn.pane.HTML("", height=360, sizing_mode="stretch_width")
+                      for o in OBSERVERS}   # fixed height: new text never re-lays out the page
         self.copy = pn.widgets.Button(name="Copy link", button_type="primary", width=110)
         self.copy.js_on_click(code=_COPY_JS)
         self._widgets = self._make_widgets()
@@ -209,7 +210,7 @@ class Dashboard(pn.viewable.Viewer):
             for o in OBSERVERS:
                 self.figs[o].update(res)
                 self.gains[o].object = _gains_html(o, res.gains[o], res.metrics[o],
-                                                   res.metrics["pi"])
+                                                   res.metrics["pi"], res.verdict[o])
             self._publish_url()
             self._render_notice()
 
@@ -264,7 +265,7 @@ def _log_formatter():
     return CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
 
 
-def _gains_html(o, rows, metrics, pi_metrics) -> str:
+def _gains_html(o, rows, metrics, pi_metrics, verdict) -> str:
     title = "Fast observer (resonance ratio control)" if o == "fast" else "Slow observer"
     body = "".join(f"<tr><td>{html.escape(n)}</td><td><b>{html.escape(v)}</b></td>"
                    f"<td style='color:#777'>{html.escape(e)}</td></tr>" for n, v, e in rows)
@@ -278,5 +279,8 @@ def _gains_html(o, rows, metrics, pi_metrics) -> str:
             f"<tr><td>load dip / recovery</td><td><b>{m(metrics, 'dip')} / "
             f"{m(metrics, 'recovery_time')} s</b></td><td style='color:#777'>PI: "
             f"{m(pi_metrics, 'dip')} / {m(pi_metrics, 'recovery_time')} s</td></tr>")
+    ok = "stable" in verdict and "UNSTABLE" not in verdict and "NOT" not in verdict
+    color = "#2a7d2a" if ok else "#b00020"
     return (f"<h4 style='margin:4px 0'>{title}</h4><table style='font-size:12px'>"
-            f"{body}{perf}</table>")
+            f"{body}{perf}</table><div style='font-size:12px;color:{color}'>"
+            f"{html.escape(verdict)}</div>")

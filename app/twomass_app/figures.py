@@ -145,7 +145,6 @@ class ObserverFigures:
             span.visible = math.isfinite(lim)
             if math.isfinite(lim):
                 span.location = sign * lim
-        self.pole_fig.title.text = f"{'fast' if o == 'fast' else 'slow'} observer poles: {res.verdict[o]}"
 
 
 def shared_ranges() -> dict:

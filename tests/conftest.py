@@ -1,0 +1,111 @@
+"""Shared fixtures: the dashboard package on sys.path, a live ``panel serve`` and headless Chromium.
+
+Browser tests use plain ``playwright.sync_api`` with the Debian chromium at
+/usr/bin/chromium (pytest-playwright's own browser lookup is not used: the
+``browser`` fixture below overrides it).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+TESTS_DIR = Path(__file__).resolve().parent
+REPO_ROOT = TESTS_DIR.parent
+APP_DIR = REPO_ROOT / "app"
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+SERVER_TIMEOUT = 60.0
+
+
+def _add_app_to_path() -> None:
+    app = str(Path(__file__).parents[1] / "app")
+    if app not in sys.path:
+        sys.path.insert(0, app)
+
+
+@pytest.fixture(scope="session")
+def app_on_path():
+    """Put /work/main/app on sys.path so that ``import twomass_app`` works."""
+    _add_app_to_path()
+    yield Path(__file__).parents[1] / "app"
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Terminate the server and every process of its session (own process group)."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        return
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait(timeout=10)
+
+
+@pytest.fixture(scope="session")
+def app_server():
+    """``panel serve app/`` on a free loopback port; yields (base_url, log_path)."""
+    port = _free_port()
+    base = f"http://127.0.0.1:{port}"
+    log_dir = Path(tempfile.mkdtemp(prefix="twomass_app_"))
+    log_path = log_dir / "panel_serve.log"
+    cmd = [sys.executable, "-m", "panel", "serve", "app/", "--address", "127.0.0.1",
+           "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"]
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + SERVER_TIMEOUT
+        while True:
+            if proc.poll() is not None:
+                pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
+            try:
+                with urllib.request.urlopen(base + "/app", timeout=10) as r:
+                    if r.status == 200:
+                        break
+            except (urllib.error.URLError, ConnectionError, OSError):
+                pass
+            if time.monotonic() > deadline:
+                pytest.fail(f"panel serve did not answer within {SERVER_TIMEOUT:g} s:\n"
+                            f"{log_path.read_text()}")
+            time.sleep(0.3)
+        yield base, log_path
+    finally:
+        _stop(proc)
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Headless Debian chromium through playwright.sync_api (no ``playwright install``)."""
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} not found: install Debian's chromium (apt-get install chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    with sync_api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()

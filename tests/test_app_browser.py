@@ -1,0 +1,259 @@
+"""The served dashboard in headless Chromium: load, keyboard slider, shared and bad links.
+
+Uses the ``app_server`` and ``browser`` fixtures of conftest.py (plain
+playwright.sync_api with /usr/bin/chromium). Data are read from the page through
+``Bokeh.documents[0].get_model_by_name('time_fast')``.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+import shutil
+import time
+from pathlib import Path
+from urllib.parse import parse_qsl, urlparse
+
+import numpy as np
+import pytest
+
+import twomass as tm
+
+pytestmark = [pytest.mark.browser,
+              pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
+
+TIMEOUT_MS = 60_000
+TESTS_DIR = Path(__file__).resolve().parent
+ARTIFACTS = TESTS_DIR / "artifacts"
+DOCS_PICTURE = TESTS_DIR.parent / "docs" / "dashboard.png"
+COLUMNS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s")
+
+_HAS_DATA = """(name) => {
+  if (!window.Bokeh || !Bokeh.documents || Bokeh.documents.length === 0) return false;
+  const src = Bokeh.documents[0].get_model_by_name(name);
+  return !!(src && src.data && src.data.t && src.data.t.length > 0);
+}"""
+_FULL_URL = """(keys) => {
+  const q = new URLSearchParams(window.location.search);
+  return keys.every(k => q.has(k));
+}"""
+_COLUMN = """([name, col]) => Array.from(Bokeh.documents[0].get_model_by_name(name).data[col])"""
+
+
+@pytest.fixture(scope="module")
+def query_keys(app_on_path):
+    return importlib.import_module("twomass_app.state").QUERY_KEYS
+
+
+class Page:
+    """A fresh browser context + page that records errors and every host it talks to."""
+
+    def __init__(self, browser, base):
+        self.base = base
+        self.host = urlparse(base).netloc
+        self.context = browser.new_context(viewport={"width": 1600, "height": 1000})
+        self.context.set_default_timeout(TIMEOUT_MS)
+        self.page = self.context.new_page()
+        self.console_errors: list[str] = []
+        self.page_errors: list[str] = []
+        self.urls: list[str] = []
+        self.dialogs: list[str] = []
+        p = self.page
+        p.on("console", lambda m: self.console_errors.append(m.text) if m.type == "error" else None)
+        p.on("pageerror", lambda e: self.page_errors.append(str(e)))
+        p.on("request", lambda r: self.urls.append(r.url))
+        p.on("websocket", lambda ws: self.urls.append(ws.url))
+
+        def _dialog(d):
+            self.dialogs.append(d.message)
+            d.dismiss()
+        p.on("dialog", _dialog)
+
+    def open(self, query: str = "", keys=None):
+        self.page.goto(f"{self.base}/app{query}", timeout=TIMEOUT_MS)
+        self.wait_loaded(keys)
+
+    def wait_loaded(self, keys=None):
+        self.page.wait_for_function(_HAS_DATA, arg="time_fast", timeout=TIMEOUT_MS)
+        self.page.wait_for_function(_HAS_DATA, arg="time_slow", timeout=TIMEOUT_MS)
+        if keys is not None:
+            self.page.wait_for_function(_FULL_URL, arg=list(keys), timeout=TIMEOUT_MS)
+
+    def column(self, col, name="time_fast"):
+        return np.array(self.page.evaluate(_COLUMN, [name, col]), dtype=float)
+
+    def query(self) -> list[tuple[str, str]]:
+        return parse_qsl(urlparse(self.page.url).query, keep_blank_values=True)
+
+    def assert_clean(self):
+        assert self.console_errors == [], self.console_errors
+        assert self.page_errors == [], self.page_errors
+        assert self.dialogs == [], self.dialogs
+        hosts = {urlparse(u).netloc for u in self.urls if not u.startswith(("data:", "blob:"))}
+        assert hosts == {self.host}, hosts
+
+    def close(self):
+        self.context.close()
+
+
+@pytest.fixture
+def app_page(app_server, browser):
+    base, _ = app_server
+    p = Page(browser, base)
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def _assert_page_matches(page, scenario, name="time_fast", cols=COLUMNS, atol=1e-9):
+    sim = tm.simulate(scenario)
+    for c in cols:
+        got = page.column(c, name)
+        want = getattr(sim, c)
+        assert got.shape == want.shape, c
+        np.testing.assert_allclose(got, want, rtol=0, atol=atol, err_msg=f"{name}.{c}")
+
+
+def _log_text(app_server) -> str:
+    return Path(app_server[1]).read_text(errors="replace")
+
+
+# -- (a) -------------------------------------------------------------------------------
+def test_page_loads_clean_local_only_and_url_has_full_state(app_page, query_keys, app_server):
+    t0 = time.monotonic()
+    app_page.open(keys=query_keys)
+    assert time.monotonic() - t0 < 60
+    pairs = app_page.query()
+    assert [k for k, _ in pairs] == list(query_keys)
+    d = dict(pairs)
+    default = tm.Scenario()
+    for k in query_keys:
+        if k == "view":
+            assert d[k] == "both"
+        elif k == "torque_limit":
+            assert float(d[k]) == default.torque_limit
+        elif k == "slow_r":
+            assert d[k] == "p"
+        elif k == "anti_windup":
+            assert d[k] == "false"
+        else:
+            assert float(d[k]) == getattr(default, k), k
+    _assert_page_matches(app_page, default.replace(observer="fast"), "time_fast")
+    _assert_page_matches(app_page, default.replace(observer="slow"), "time_slow")
+    app_page.assert_clean()
+    assert "Traceback" not in _log_text(app_server)
+
+
+# -- (b) -------------------------------------------------------------------------------
+def _slider_handle(page, label):
+    group = page.locator(".bk-input-group",
+                         has=page.locator(".bk-slider-title", has_text=label))
+    handle = group.locator(".noUi-handle")
+    assert handle.count() == 1, f"{label}: {handle.count()} handles"
+    return handle
+
+
+def test_keyboard_slider_changes_plot_data_and_url(app_page, query_keys):
+    app_page.open(keys=query_keys)
+    p = app_page.page
+    assert dict(app_page.query())["err_JL"] == "0.2"
+    before = app_page.column("omega_L")
+    history = p.evaluate("() => window.history.length")
+    p.evaluate("() => { window.__first = Bokeh.documents[0].get_model_by_name('time_fast').data; }")
+    handle = _slider_handle(p, "Load inertia error")
+    handle.focus()
+    for _ in range(3):
+        handle.press("ArrowRight")
+    p.wait_for_function(
+        "() => Bokeh.documents[0].get_model_by_name('time_fast').data !== window.__first",
+        timeout=TIMEOUT_MS)
+    p.wait_for_function(
+        "() => Math.abs(parseFloat(new URLSearchParams(location.search).get('err_JL')) - 0.23) < 1e-9",
+        timeout=TIMEOUT_MS)
+    err = float(dict(app_page.query())["err_JL"])
+    assert err == pytest.approx(0.23, abs=1e-9)
+    assert [k for k, _ in app_page.query()] == list(query_keys)
+    after = app_page.column("omega_L")
+    assert not np.allclose(before, after)
+    _assert_page_matches(app_page, tm.Scenario(observer="fast", err_JL=err), "time_fast")
+    _assert_page_matches(app_page, tm.Scenario(observer="slow", err_JL=err), "time_slow",
+                         cols=("omega_L", "T_M"))
+    # the URL is replaced, not pushed: no history entry per update
+    assert p.evaluate("() => window.history.length") == history
+    app_page.assert_clean()
+
+
+# -- (c) -------------------------------------------------------------------------------
+SHARED = "?inertia_ratio=0.2&err_JL=-0.3&backlash=0.02&torque_limit=off&view=both"
+
+
+def test_shared_link_reproduces_state_and_survives_reload(app_page, query_keys, app_server):
+    fast = tm.Scenario(observer="fast", inertia_ratio=0.2, err_JL=-0.3, backlash=0.02,
+                       torque_limit=math.inf)
+    app_page.open(SHARED, keys=query_keys)
+    _assert_page_matches(app_page, fast, "time_fast")
+    _assert_page_matches(app_page, fast.replace(observer="slow"), "time_slow",
+                         cols=("omega_M", "omega_L", "T_M"))
+    d = dict(app_page.query())
+    assert (d["inertia_ratio"], d["err_JL"], d["backlash"], d["torque_limit"], d["view"]) == \
+        ("0.2", "-0.3", "0.02", "off", "both")
+    url = app_page.page.url
+    # no notice for a good link
+    assert app_page.page.locator(".alert", has_text="Ignored").count() == 0
+
+    app_page.page.reload(timeout=TIMEOUT_MS)       # reload of the full URL
+    app_page.wait_loaded(query_keys)
+    assert app_page.page.url == url
+    _assert_page_matches(app_page, fast, "time_fast")
+    app_page.assert_clean()
+    assert "Traceback" not in _log_text(app_server)
+
+
+# -- (d) -------------------------------------------------------------------------------
+def test_bad_link_shows_notice_and_applies_good_fields(app_page, query_keys, app_server):
+    app_page.open("?inertia_ratio=abc&err_JL=0.3&foo=1", keys=query_keys)
+    p = app_page.page
+    alert = p.locator(".alert", has_text="inertia_ratio")
+    alert.wait_for(state="visible", timeout=TIMEOUT_MS)
+    assert alert.is_visible()
+    text = alert.locator("p").inner_text()            # the text sits in the shadow DOM
+    assert "inertia_ratio" in text and "foo" in text
+    assert p.get_by_text("foo", exact=False).first.is_visible()
+    d = dict(app_page.query())
+    assert d["err_JL"] == "0.3" and d["inertia_ratio"] == "1.0"
+    assert "foo" not in d
+    _assert_page_matches(app_page, tm.Scenario(observer="fast", err_JL=0.3), "time_fast")
+    app_page.assert_clean()
+    log = _log_text(app_server)
+    assert "Traceback" not in log
+    assert "inertia_ratio" in log          # the notice is logged (one line per notice)
+
+
+def test_script_in_link_is_shown_as_text_not_run(app_page, query_keys, app_server):
+    app_page.open("?view=%3Cscript%3Ealert(1)%3C/script%3E&err_JL=0.3", keys=query_keys)
+    p = app_page.page
+    alert = p.locator(".alert", has_text="view=")
+    alert.wait_for(state="visible", timeout=TIMEOUT_MS)
+    assert "<script>alert(1)</script>" in alert.locator("p").inner_text()   # shown literally
+    assert p.locator("script", has_text="alert(1)").count() == 0
+    assert dict(app_page.query())["view"] == "both"
+    assert dict(app_page.query())["err_JL"] == "0.3"
+    time.sleep(0.5)
+    app_page.assert_clean()            # includes: no alert() dialog
+    assert "Traceback" not in _log_text(app_server)
+
+
+# -- (e) -------------------------------------------------------------------------------
+def test_screenshot_of_default_page(app_page, query_keys):
+    app_page.open(keys=query_keys)
+    p = app_page.page
+    p.wait_for_timeout(1000)           # let the canvases paint
+    ARTIFACTS.mkdir(exist_ok=True)
+    out = ARTIFACTS / "dashboard.png"
+    p.screenshot(path=str(out), full_page=True, timeout=TIMEOUT_MS)
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(data) > 20_000
+    if not DOCS_PICTURE.exists() and DOCS_PICTURE.parent.is_dir():
+        shutil.copyfile(out, DOCS_PICTURE)
+    app_page.assert_clean()

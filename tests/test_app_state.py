@@ -1,0 +1,476 @@
+"""The dashboard without a browser: state <-> Scenario mapping, the URL query, notices and data.
+
+Everything the page shows must be what twomass computes for the state; the URL
+query must hold the whole state and survive a round trip; bad links must never
+break the app (one bad field never spoils the others, notices are escaped).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+from urllib.parse import parse_qsl
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import twomass as tm
+from twomass.scenario import BOUNDS
+
+pytestmark = pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
+
+
+# -- modules (the app folder goes on sys.path through the conftest fixture) -------------
+@pytest.fixture(scope="module")
+def state_mod(app_on_path):
+    return importlib.import_module("twomass_app.state")
+
+
+@pytest.fixture(scope="module")
+def dash_mod(app_on_path):
+    return importlib.import_module("twomass_app.dashboard")
+
+
+@pytest.fixture(scope="module")
+def compute_mod(app_on_path):
+    return importlib.import_module("twomass_app.compute")
+
+
+SCENARIO_FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
+DEFAULT = tm.Scenario()
+
+
+def _state_fields(state):
+    return {k: getattr(state, k) for k in SCENARIO_FIELDS}
+
+
+def _assert_valid(state):
+    """The state maps to a Scenario (no cross-field conflict left)."""
+    tm.Scenario(**_state_fields(state))
+
+
+# =====================================================================================
+# (a) DashboardState mirrors Scenario
+# =====================================================================================
+def test_state_has_one_parameter_per_scenario_field_plus_view(state_mod):
+    params = [p for p in state_mod.DashboardState.param if p != "name"]
+    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view",))
+    assert state_mod.FIELDS == SCENARIO_FIELDS
+    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view",)
+
+
+def test_state_defaults_are_scenario_defaults(state_mod):
+    s = state_mod.DashboardState()
+    for name in SCENARIO_FIELDS:
+        assert getattr(s, name) == getattr(DEFAULT, name), name
+        assert type(getattr(s, name)) is type(getattr(DEFAULT, name)), name
+    assert s.view == "both"
+    assert s.scenario("fast") == DEFAULT
+    assert s.scenario("slow") == DEFAULT.replace(observer="slow")
+
+
+def test_state_bounds_are_scenario_bounds(state_mod):
+    P = state_mod.DashboardState.param
+    assert set(BOUNDS) <= set(SCENARIO_FIELDS)
+    for name, (lo, hi) in BOUNDS.items():
+        if name == "torque_limit":
+            # documented: inf means "no limit", so the upper bound is open to inf
+            assert P[name].bounds == (lo, math.inf)
+        else:
+            assert tuple(P[name].bounds) == (lo, hi), name
+    for name in SCENARIO_FIELDS:
+        if name not in BOUNDS:
+            assert name == "anti_windup"
+    assert P.slow_r.allow_None
+    assert list(P.view.objects) == ["both", "fast", "slow"]
+
+
+# =====================================================================================
+# (b) to_query / parse_query
+# =====================================================================================
+def _floats(name):
+    lo, hi = BOUNDS[name]
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+def _value_strategies():
+    strat = {}
+    for name in SCENARIO_FIELDS:
+        if name == "torque_limit":
+            strat[name] = st.one_of(_floats(name), st.just(math.inf))
+        elif name == "slow_r":
+            strat[name] = st.one_of(st.none(), _floats(name))
+        elif name == "anti_windup":
+            strat[name] = st.booleans()
+        else:
+            strat[name] = _floats(name)
+    strat["view"] = st.sampled_from(["both", "fast", "slow"])
+    return st.fixed_dictionaries(strat)
+
+
+def test_to_query_default_holds_every_key_in_order(state_mod):
+    q = state_mod.to_query(state_mod.DashboardState().values())
+    pairs = parse_qsl(q, keep_blank_values=True)
+    assert [k for k, _ in pairs] == list(state_mod.QUERY_KEYS)
+    d = dict(pairs)
+    assert d["torque_limit"] == "1.2" and d["slow_r"] == "p" and d["anti_windup"] == "false"
+    assert d["view"] == "both"
+
+
+def test_special_values_in_query(state_mod):
+    v = state_mod.DashboardState().values()
+    v.update(torque_limit=math.inf, slow_r=2.5, anti_windup=True, view="slow")
+    d = dict(parse_qsl(state_mod.to_query(v)))
+    assert d["torque_limit"] == "off" and d["slow_r"] == "2.5" and d["anti_windup"] == "true"
+    assert d["view"] == "slow"
+
+
+@settings(max_examples=300, deadline=None)
+@given(values=_value_strategies())
+def test_query_round_trip(state_mod, values):
+    q = state_mod.to_query(values)
+    pairs = parse_qsl(q, keep_blank_values=True)
+    assert [k for k, _ in pairs] == list(state_mod.QUERY_KEYS)
+    back, notices = state_mod.parse_query(q)
+    assert notices == []
+    assert list(back) == list(state_mod.QUERY_KEYS)
+    for k in state_mod.QUERY_KEYS:
+        a, b = values[k], back[k]
+        assert type(a) is type(b), (k, a, b)
+        assert repr(a) == repr(b), (k, a, b)      # exact float equality, sign of zero included
+    assert back == values
+    # also with a leading '?' and as a {key: [bytes]} dict (what Bokeh's session_args gives)
+    assert state_mod.parse_query("?" + q) == (values, [])
+    as_args = {k.encode(): [v.encode()] for k, v in pairs}
+    assert state_mod.parse_query(as_args) == (values, [])
+
+
+# =====================================================================================
+# (c) bad links
+# =====================================================================================
+D = {k: getattr(DEFAULT, k) for k in SCENARIO_FIELDS}
+
+# query, names the notice must mention, expected state values after load_query
+BAD_CASES = [
+    ("inertia_ratio=abc&err_JL=0.3", ["inertia_ratio"], dict(inertia_ratio=1.0, err_JL=0.3)),
+    ("inertia_ratio=1e309&err_JM=0.05", ["inertia_ratio"], dict(inertia_ratio=1.0, err_JM=0.05)),
+    ("inertia_ratio=-1&backlash=0.02", ["inertia_ratio"], dict(inertia_ratio=0.05, backlash=0.02)),
+    ("inertia_ratio=100&err_JL=0.3", ["inertia_ratio"], dict(inertia_ratio=20.0, err_JL=0.3)),
+    ("err_Ks=nan&err_JL=0.3", ["err_Ks"], dict(err_Ks=-0.1, err_JL=0.3)),
+    ("err_JM=inf&err_JL=0.3", ["err_JM"], dict(err_JM=0.1, err_JL=0.3)),
+    ("err_JM=-inf&err_JL=0.3", ["err_JM"], dict(err_JM=0.1, err_JL=0.3)),
+    ("torque_limit=nan&err_JL=0.3", ["torque_limit"], dict(torque_limit=1.2, err_JL=0.3)),
+    ("foo=1&err_JL=0.3", ["foo"], dict(err_JL=0.3)),
+    ("err_JL=0.1&err_JL=0.3&backlash=0.02", ["err_JL"], dict(err_JL=0.2, backlash=0.02)),
+    ("view=<script>alert(1)</script>&err_JL=0.3", ["view"], dict(view="both", err_JL=0.3)),
+    ("<script>alert(1)</script>=1&err_JL=0.3", ["unknown key"], dict(err_JL=0.3)),
+    ("anti_windup=maybe&err_JL=0.3", ["anti_windup"], dict(anti_windup=False, err_JL=0.3)),
+    ("slow_r=abc&err_JL=0.3", ["slow_r"], dict(slow_r=None, err_JL=0.3)),
+    ("torque_limit=2e6&err_JL=0.3", ["torque_limit"], dict(torque_limit=1.2, err_JL=0.3)),
+    ("inertia_ratio=abc&err_JL=0.3&foo=1", ["inertia_ratio", "foo"], dict(err_JL=0.3)),
+]
+
+GOOD_CASES = [
+    ("torque_limit=off&err_JL=0.3", dict(torque_limit=math.inf, err_JL=0.3)),
+    ("torque_limit=inf", dict(torque_limit=math.inf)),
+    ("slow_r=p&err_JL=0.3", dict(slow_r=None, err_JL=0.3)),
+    ("torque_limit=0.8", dict(torque_limit=0.8)),
+    ("inertia_ratio=0.5&err_JL=0.123456789", dict(inertia_ratio=0.5, err_JL=0.123456789)),
+    ("backlash=0.5&ref_step=50&t_end=600&disturbance_time=500",     # outside the sliders' ranges
+     dict(backlash=0.5, ref_step=50.0, t_end=600.0, disturbance_time=500.0)),
+    ("anti_windup=true&view=slow", dict(anti_windup=True, view="slow")),
+    ("t_end=20&disturbance_time=10", dict(t_end=20.0, disturbance_time=10.0)),
+    ("inertia_ratio=0.2&err_JL=-0.3&backlash=0.02&torque_limit=off&view=both",
+     dict(inertia_ratio=0.2, err_JL=-0.3, backlash=0.02, torque_limit=math.inf, view="both")),
+]
+
+
+def _check_notice_html(dash):
+    html_text = dash.notice.object
+    assert "<script" not in html_text.lower()
+    # only the separator tag is raw HTML
+    assert "<" not in html_text.replace("<br>", "")
+
+
+@pytest.mark.parametrize("query,names,expected", BAD_CASES, ids=[c[0] for c in BAD_CASES])
+def test_bad_link_gives_notice_and_keeps_good_fields(dash_mod, query, names, expected):
+    dash = dash_mod.Dashboard()
+    notices = dash.load_query(query)
+    assert notices, query
+    joined = " ".join(notices)
+    for n in names:
+        assert n in joined
+        assert n in dash.notice.object
+    for k, v in expected.items():
+        assert getattr(dash.state, k) == v, (k, getattr(dash.state, k), v)
+    untouched = {k: v for k, v in D.items() if k not in expected and k not in query}
+    for k, v in untouched.items():
+        assert getattr(dash.state, k) == v, k
+    assert dash.notice.visible
+    _check_notice_html(dash)
+    _assert_valid(dash.state)
+    assert dash.error == ""
+
+
+def test_script_in_view_is_escaped(dash_mod):
+    dash = dash_mod.Dashboard()
+    dash.load_query("view=<script>alert(1)</script>")
+    assert "&lt;script&gt;" in dash.notice.object
+    assert "<script" not in dash.notice.object
+
+
+def test_long_value_is_shortened_in_notice(dash_mod):
+    dash = dash_mod.Dashboard()
+    dash.load_query("inertia_ratio=" + "x" * 5000)
+    assert "inertia_ratio" in dash.notice.object
+    assert len(dash.notice.object) < 500
+
+
+@pytest.mark.parametrize("query,expected", GOOD_CASES, ids=[c[0] for c in GOOD_CASES])
+def test_good_link_applies_without_notice(dash_mod, query, expected):
+    dash = dash_mod.Dashboard()
+    assert dash.load_query(query) == []
+    for k, v in expected.items():
+        assert getattr(dash.state, k) == v, k
+    assert not dash.notice.visible
+    assert dash.notice.object == ""
+    _assert_valid(dash.state)
+
+
+def test_load_query_accepts_session_args_dict(dash_mod):
+    dash = dash_mod.Dashboard()
+    notices = dash.load_query({"err_JL": [b"0.3"], "inertia_ratio": [b"abc"]})
+    assert dash.state.err_JL == 0.3 and dash.state.inertia_ratio == 1.0
+    assert any("inertia_ratio" in n for n in notices)
+
+
+@pytest.mark.parametrize("query,names", [
+    ("t_end=20", ["t_end", "disturbance_time"]),
+    ("slow_r=50", ["slow_r"]),
+    ("sample_time=0.5&t_end=0.2", ["t_end"]),
+    ("disturbance_time=80", ["disturbance_time"]),
+])
+def test_cross_field_conflict_gives_notice_and_valid_state(dash_mod, query, names):
+    dash = dash_mod.Dashboard()
+    notices = dash.load_query(query)
+    assert notices
+    assert any(n in " ".join(notices) for n in names)
+    assert dash.notice.visible
+    _check_notice_html(dash)
+    _assert_valid(dash.state)
+    assert dash.error == ""
+    # and the figures show this valid state
+    sim = tm.simulate(dash.state.scenario("fast"))
+    np.testing.assert_array_equal(dash.figs["fast"].time.data["omega_L"], sim.omega_L)
+
+
+def test_cross_field_conflict_keeps_other_fields(dash_mod):
+    dash = dash_mod.Dashboard()
+    dash.load_query("slow_r=50&err_JL=0.3&backlash=0.02")
+    assert dash.state.slow_r is None
+    assert dash.state.err_JL == 0.3 and dash.state.backlash == 0.02
+    _assert_valid(dash.state)
+
+
+# =====================================================================================
+# (d) the sources hold what twomass computes
+# =====================================================================================
+TIME_COLS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "d_hat")
+
+
+def _sources(dash):
+    return {o: (f.time, f.freq, f.pole_nom, f.pole_real) for o, f in dash.figs.items()}
+
+
+def _figures(dash):
+    return {o: (f.plant_mag, f.plant_phase, f.closed, f.pole_fig, f.speed, f.torque)
+            for o, f in dash.figs.items()}
+
+
+def _check_data(dash, compute_mod):
+    state = dash.state
+    pi = tm.simulate(state.scenario("pi"))
+    for o in ("fast", "slow"):
+        scen = state.scenario(o)
+        figs = dash.figs[o]
+        sim = tm.simulate(scen)
+        data = figs.time.data
+        for c in TIME_COLS:
+            np.testing.assert_allclose(np.asarray(data[c]), getattr(sim, c), rtol=1e-12, atol=0,
+                                       err_msg=f"{o} {c}")
+        np.testing.assert_allclose(np.asarray(data["pi_omega_L"]), pi.omega_L, rtol=1e-12)
+        np.testing.assert_allclose(np.asarray(data["pi_T_M"]), pi.T_M, rtol=1e-12)
+
+        loop = scen.loop()
+        w = np.logspace(-2, 2.5, compute_mod.N_FREQ) * math.sqrt(scen.K_s / scen.J_total)
+        np.testing.assert_allclose(np.asarray(figs.freq.data["w"], dtype=float), w, rtol=1e-6)
+        fr = loop.frequency_response(w, ("plant_observed", "plant_bare", "ref_to_omega_L"))
+        for col, name in (("obs_db", "plant_observed"), ("bare_db", "plant_bare"),
+                          ("ref_db", "ref_to_omega_L")):
+            got = np.asarray(figs.freq.data[col])
+            assert got.dtype == np.float32
+            np.testing.assert_allclose(got, 20 * np.log10(np.abs(fr[name])), rtol=1e-5, atol=1e-5,
+                                       err_msg=f"{o} {col}")
+
+        for src, real in ((figs.pole_real, True), (figs.pole_nom, False)):
+            p = scen.loop(real=real).poles
+            np.testing.assert_allclose(np.asarray(src.data["x"]), p.real, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(np.asarray(src.data["y"]), p.imag, rtol=1e-12, atol=1e-12)
+
+
+def test_sources_hold_twomass_results_default(dash_mod, compute_mod):
+    dash = dash_mod.Dashboard()
+    _check_data(dash, compute_mod)
+    assert dash.figs["fast"].time.name == "time_fast"
+    assert dash.figs["slow"].time.name == "time_slow"
+    assert dash.columns["fast"].visible and dash.columns["slow"].visible
+
+
+def test_sources_follow_state_and_are_never_rebuilt(dash_mod, compute_mod):
+    dash = dash_mod.Dashboard()
+    srcs, figs = _sources(dash), _figures(dash)
+    old_omega = np.array(dash.figs["fast"].time.data["omega_L"])
+    renderer_sources = {id(r): r.data_source for f in dash.figs.values()
+                        for fig in (f.plant_mag, f.speed, f.torque, f.pole_fig)
+                        for r in fig.renderers if hasattr(r, "data_source")}
+
+    dash.state.param.update(inertia_ratio=0.2, err_JL=-0.3, torque_limit=math.inf, view="slow")
+    assert dash.error == ""
+    _check_data(dash, compute_mod)
+    assert not np.allclose(dash.figs["fast"].time.data["omega_L"], old_omega)
+    for o in srcs:
+        assert all(a is b for a, b in zip(srcs[o], _sources(dash)[o])), o
+        assert all(a is b for a, b in zip(figs[o], _figures(dash)[o])), o
+    for f in dash.figs.values():
+        for fig in (f.plant_mag, f.speed, f.torque, f.pole_fig):
+            for r in fig.renderers:
+                if id(r) in renderer_sources:
+                    assert r.data_source is renderer_sources[id(r)]
+    assert dash.figs["fast"].time.name == "time_fast"
+    assert dash.figs["slow"].time.name == "time_slow"
+    assert dash.columns["fast"].visible is False
+    assert dash.columns["slow"].visible is True
+    # torque-limit marks hidden when there is no limit
+    assert not any(s.visible for s in dash.figs["fast"].limits)
+
+    # field by field, too
+    dash.state.err_Ks = 0.05
+    dash.state.backlash = 0.03
+    dash.state.slow_r = 2.0            # = the r slider's value (see the widget-sync bug below)
+    assert dash.state.slow_r == 2.0
+    dash.state.view = "fast"
+    _check_data(dash, compute_mod)
+    assert dash.columns["fast"].visible is True and dash.columns["slow"].visible is False
+    for o in srcs:
+        assert all(a is b for a, b in zip(srcs[o], _sources(dash)[o])), o
+    dash.state.view = "both"
+    assert dash.columns["fast"].visible and dash.columns["slow"].visible
+
+
+def test_query_property_reflects_state(dash_mod, state_mod):
+    dash = dash_mod.Dashboard()
+    dash.state.param.update(inertia_ratio=0.2, err_JL=-0.3, torque_limit=math.inf, view="slow")
+    values, notices = state_mod.parse_query(dash.query)
+    assert notices == [] and values == dash.state.values()
+    dash.page_loaded()
+    assert dash.url_source.data["query"] == [dash.query]
+    dash.state.err_JM = 0.05
+    assert dash.url_source.data["query"] == [dash.query]
+    assert "err_JM=0.05" in dash.url_source.data["query"][0]
+
+
+# =====================================================================================
+# (e) invalid combination set from Python
+# =====================================================================================
+def test_invalid_combination_shows_error_and_keeps_last_data(dash_mod, compute_mod):
+    dash = dash_mod.Dashboard()
+    before = {c: np.array(dash.figs["fast"].time.data[c]) for c in TIME_COLS}
+    src = dash.figs["fast"].time
+    dash.state.t_end = 10.0            # disturbance_time = 25 > t_end: no Scenario for it
+    assert dash.error
+    assert "disturbance_time" in dash.error
+    assert dash.notice.visible
+    assert "disturbance_time" in dash.notice.object
+    _check_notice_html(dash)
+    assert dash.figs["fast"].time is src
+    for c in TIME_COLS:
+        np.testing.assert_array_equal(dash.figs["fast"].time.data[c], before[c])
+    assert dash.figs["fast"].time.data["t"][-1] == 50.0
+
+    dash.state.disturbance_time = 5.0  # valid again
+    assert dash.error == ""
+    assert not dash.notice.visible
+    assert dash.figs["fast"].time.data["t"][-1] == 10.0
+    _check_data(dash, compute_mod)
+
+
+def test_invalid_slow_r_error_is_escaped(dash_mod, state_mod):
+    dash = dash_mod.Dashboard(state=state_mod.DashboardState(slow_r=3.0))
+    assert dash.error == "" and dash.state.slow_r == 3.0
+    before = np.array(dash.figs["slow"].time.data["omega_L"])
+    dash.state.slow_r = 15.0           # within the bounds (and the slider's), r/p = 7.5: no design
+    assert dash.state.slow_r == 15.0
+    assert "slow_r" in dash.error
+    assert dash.notice.visible
+    _check_notice_html(dash)          # the message holds '0 < r/p < ...'
+    np.testing.assert_array_equal(dash.figs["slow"].time.data["omega_L"], before)
+
+
+# =====================================================================================
+# Known bugs (strict xfail: they start failing loudly once fixed, then drop the marker)
+# =====================================================================================
+_WIDGET_SYNC_BUG = ("BUG app/twomass_app/dashboard.py Dashboard._sync_widgets: setting a custom "
+                    "widget (limit_off, r_default, r0_slider, clamped limit/r sliders) fires its "
+                    "watcher, which writes the widget's stale/clamped/rounded value back into the "
+                    "state")
+
+
+@pytest.mark.xfail(strict=True, reason=_WIDGET_SYNC_BUG)
+@pytest.mark.parametrize("query,name,expected", [
+    ("slow_r=2.5", "slow_r", 2.5),                 # got 2.0 (r slider's old value)
+    ("slow_r=0.05", "slow_r", 0.05),               # got 2.0
+    ("torque_limit=10", "torque_limit", 10.0),     # got 5.0 (slider end)
+    ("torque_limit=0.1", "torque_limit", 0.1),     # got 0.2 (slider start)
+    ("inertia_ratio=0.1234567", "inertia_ratio", 0.1234567),   # got 0.123457
+])
+def test_bug_link_value_is_kept(dash_mod, query, name, expected):
+    dash = dash_mod.Dashboard()
+    assert dash.load_query(query) == []
+    assert getattr(dash.state, name) == expected
+
+
+@pytest.mark.xfail(strict=True, reason=_WIDGET_SYNC_BUG)
+@pytest.mark.parametrize("first,second", [
+    (dict(torque_limit=math.inf), dict(torque_limit=0.8)),   # got 1.2
+    (dict(), dict(slow_r=3.0)),                               # got 2.0
+])
+def test_bug_value_set_from_python_is_kept(dash_mod, first, second):
+    dash = dash_mod.Dashboard()
+    if first:
+        dash.state.param.update(**first)
+    dash.state.param.update(**second)
+    for k, v in second.items():
+        assert getattr(dash.state, k) == v
+
+
+def test_value_set_from_python_is_kept_when_widgets_already_match(dash_mod):
+    """Control for the bug above: without a checkbox flip or clamping the value is kept."""
+    dash = dash_mod.Dashboard()
+    dash.state.torque_limit = 0.8
+    assert dash.state.torque_limit == 0.8
+    dash.state.slow_r = 3.0
+    dash.state.slow_r = 4.0
+    assert dash.state.slow_r == 4.0
+
+
+@pytest.mark.xfail(strict=True, reason="BUG app/twomass_app/dashboard.py resolve(): a dropped field "
+                   "is checked at the Scenario default, but load_query keeps the state's current "
+                   "value, so the applied combination can still be invalid")
+def test_bug_load_query_on_non_default_state_leaves_valid_state(dash_mod):
+    dash = dash_mod.Dashboard()
+    dash.state.param.update(t_end=100.0, disturbance_time=80.0)
+    dash.load_query("t_end=30&disturbance_time=50")
+    assert dash.error == ""
+    _assert_valid(dash.state)

@@ -1,0 +1,276 @@
+"""``twomass simulate``: JSON schema, CSV output, one flag per Scenario field, error handling."""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twomass import Scenario, simulate
+from twomass.cli import main
+from twomass.simulate import METRIC_NAMES
+
+CHANNELS = ["t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "T_L", "d_hat"]
+FIELDS = [f.name for f in dataclasses.fields(Scenario)]
+
+
+def _strict_loads(text):
+    def bad(const):
+        raise ValueError(f"non-standard JSON constant {const}")
+    return json.loads(text, parse_constant=bad)
+
+
+def _run(args, capsys):
+    """main() in-process: (exit code, stdout, stderr)."""
+    try:
+        code = main(args)
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "twomass.cli", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+# ------------------------------------------------------------ JSON
+def test_json_schema_default(capsys):
+    code, out, err = _run(["simulate", "--json"], capsys)
+    assert code == 0 and err == ""
+    data = _strict_loads(out)
+    assert set(data) == {"scenario", "metrics"}
+    assert data["scenario"] == Scenario().to_dict()
+    assert tuple(data["metrics"]) == METRIC_NAMES
+    m = simulate(Scenario()).metrics
+    for k in METRIC_NAMES:
+        assert data["metrics"][k] == m[k]
+    assert isinstance(data["metrics"]["stable"], bool)
+
+
+def test_json_console_script():
+    """The installed entry point prints one strict JSON document."""
+    proc = subprocess.run(["twomass", "simulate", "--json"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    data = _strict_loads(proc.stdout)
+    assert data["scenario"] == Scenario().to_dict()
+    assert set(data["metrics"]) == set(METRIC_NAMES)
+    assert proc.stdout.count("\n") == 1
+
+
+def test_json_torque_limit_off_is_null(capsys):
+    code, out, _ = _run(["simulate", "--json", "--torque-limit", "off"], capsys)
+    assert code == 0
+    data = _strict_loads(out)
+    assert data["scenario"]["torque_limit"] is None
+    assert Scenario.from_dict(data["scenario"]) == Scenario(torque_limit=math.inf)
+
+
+def test_json_non_finite_metrics_become_null(capsys):
+    """A diverging run: inf/nan metrics are written as null, the JSON stays strict."""
+    args = ["simulate", "--json", "--err-JM", "-0.5", "--err-JL", "-0.5", "--err-Ks", "0",
+            "--backlash", "0", "--torque-limit", "off"]
+    code, out, _ = _run(args, capsys)
+    assert code == 0
+    data = _strict_loads(out)
+    assert data["metrics"]["stable"] is False
+    m = simulate(Scenario(err_JM=-0.5, err_JL=-0.5, err_Ks=0.0, backlash=0.0,
+                          torque_limit=math.inf)).metrics
+    for k in METRIC_NAMES:
+        v = data["metrics"][k]
+        if isinstance(m[k], float) and not math.isfinite(m[k]):
+            assert v is None
+        else:
+            assert v == m[k]
+
+
+def test_text_output(capsys):
+    code, out, err = _run(["simulate"], capsys)
+    assert code == 0 and err == ""
+    lines = out.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == list(METRIC_NAMES)
+
+
+# ------------------------------------------------------------ CSV
+def test_csv_file(tmp_path, capsys):
+    path = tmp_path / "run.csv"
+    code, out, err = _run(["simulate", "--csv", str(path), "--n-points", "501",
+                           "--observer", "slow"], capsys)
+    assert code == 0 and err == ""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == CHANNELS
+    assert len(rows) == 1 + 501
+    data = np.array(rows[1:], dtype=float)
+    r = simulate(Scenario(observer="slow"), n_points=501)
+    for j, name in enumerate(CHANNELS):
+        np.testing.assert_array_equal(data[:, j], getattr(r, name), err_msg=name)
+    # text metrics still printed
+    assert out.splitlines()[0].startswith("overshoot")
+
+
+def test_csv_and_json_together(tmp_path, capsys):
+    path = tmp_path / "both.csv"
+    code, out, _ = _run(["simulate", "--csv", str(path), "--json", "--n-points", "11"], capsys)
+    assert code == 0
+    _strict_loads(out)
+    with open(path, newline="") as fh:
+        assert sum(1 for _ in fh) == 12
+
+
+def test_csv_default_n_points(tmp_path, capsys):
+    path = tmp_path / "d.csv"
+    assert _run(["simulate", "--csv", str(path)], capsys)[0] == 0
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == 2002
+    assert float(rows[-1][0]) == 50.0
+
+
+def test_csv_unwritable_path(tmp_path, capsys):
+    code, out, err = _run(["simulate", "--csv", str(tmp_path / "no" / "such" / "x.csv")],
+                          capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "cannot write" in err
+
+
+# ------------------------------------------------------------ one flag per field
+NON_DEFAULT = {
+    "inertia_ratio": ("--inertia-ratio", "2.5", 2.5),
+    "J_total": ("--J-total", "3", 3.0),
+    "K_s": ("--K-s", "4", 4.0),
+    "observer": ("--observer", "pi", "pi"),
+    "err_JM": ("--err-JM", "-0.2", -0.2),
+    "err_JL": ("--err-JL", "0.3", 0.3),
+    "err_Ks": ("--err-Ks", "0.05", 0.05),
+    "backlash": ("--backlash", "0", 0.0),
+    "torque_limit": ("--torque-limit", "off", math.inf),
+    "ref_step": ("--ref-step", "-2", -2.0),
+    "disturbance_step": ("--disturbance-step", "0.25", 0.25),
+    "disturbance_time": ("--disturbance-time", "12.5", 12.5),
+    "t_end": ("--t-end", "30", 30.0),
+    "fast_cutoff_ratio": ("--fast-cutoff-ratio", "10", 10.0),
+    "slow_r": ("--slow-r", "2", 2.0),
+    "anti_windup": ("--anti-windup", None, True),
+    "sample_time": ("--sample-time", "0.01", 0.01),
+}
+
+
+def test_every_field_has_a_flag():
+    assert set(NON_DEFAULT) == set(FIELDS)
+
+
+@pytest.mark.parametrize("name", FIELDS)
+def test_single_flag(name, capsys):
+    flag, text, value = NON_DEFAULT[name]
+    args = ["simulate", "--json", "--n-points", "101", flag] + ([text] if text is not None else [])
+    code, out, err = _run(args, capsys)
+    assert code == 0, err
+    data = _strict_loads(out)
+    expected = Scenario(**{name: value})
+    assert data["scenario"] == expected.to_dict()
+    assert data["metrics"] == json.loads(json.dumps(
+        {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+         for k, v in simulate(expected, n_points=101).metrics.items()}))
+
+
+def test_all_flags_together(capsys):
+    args = ["simulate", "--json", "--n-points", "201"]
+    for flag, text, _ in NON_DEFAULT.values():
+        args += [flag] + ([text] if text is not None else [])
+    code, out, err = _run(args, capsys)
+    assert code == 0, err
+    expected = Scenario(**{k: v for k, (_, _, v) in NON_DEFAULT.items()})
+    assert _strict_loads(out)["scenario"] == expected.to_dict()
+
+
+@pytest.mark.parametrize("text", ["off", "OFF", "inf", "none"])
+def test_torque_limit_off_spellings(text, capsys):
+    code, out, _ = _run(["simulate", "--json", "--n-points", "11", "--torque-limit", text],
+                        capsys)
+    assert code == 0
+    assert _strict_loads(out)["scenario"]["torque_limit"] is None
+
+
+def test_torque_limit_number(capsys):
+    code, out, _ = _run(["simulate", "--json", "--n-points", "11", "--torque-limit", "2.5"],
+                        capsys)
+    assert code == 0
+    assert _strict_loads(out)["scenario"]["torque_limit"] == 2.5
+
+
+# ------------------------------------------------------------ bad values
+BAD = [
+    ["--inertia-ratio", "100"],
+    ["--inertia-ratio", "abc"],
+    ["--inertia-ratio", "nan"],
+    ["--J-total", "0"],
+    ["--K-s", "-1"],
+    ["--observer", "medium"],
+    ["--err-JM", "0.6"],
+    ["--err-JL", "inf"],
+    ["--err-Ks", "-0.51"],
+    ["--backlash", "-0.01"],
+    ["--torque-limit", "nan"],
+    ["--torque-limit", "-inf"],
+    ["--torque-limit", "0"],
+    ["--torque-limit", "lots"],
+    ["--ref-step", "1e3"],
+    ["--disturbance-step", "-101"],
+    ["--disturbance-time", "60"],          # > t_end
+    ["--t-end", "0.01"],
+    ["--fast-cutoff-ratio", "1"],
+    ["--slow-r", "50"],                     # no slow design for R0 = 1
+    ["--sample-time", "1e-9"],             # t_end / Ts > 200 000
+    ["--sample-time", "2"],
+    ["--n-points", "5"],
+    ["--n-points", "ten"],
+    ["--anti-windup", "yes"],              # store_true takes no value
+    ["--bogus", "1"],
+]
+
+
+@pytest.mark.parametrize("args", BAD, ids=[" ".join(a) for a in BAD])
+def test_bad_values_in_process(args, capsys):
+    code, out, err = _run(["simulate", "--json"] + args, capsys)
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "error" in lines[0]
+    assert "Traceback" not in err
+
+
+FIELD_IN_MESSAGE = [(["--inertia-ratio", "100"], "inertia_ratio"),
+                    (["--disturbance-time", "60"], "disturbance_time"),
+                    (["--slow-r", "50"], "slow_r"),
+                    (["--sample-time", "1e-9"], "sample_time"),
+                    (["--observer", "medium"], "observer"),
+                    (["--torque-limit", "nan"], "torque-limit"),
+                    (["--err-JL", "inf"], "err-JL")]
+
+
+@pytest.mark.parametrize("args,name", FIELD_IN_MESSAGE)
+def test_bad_value_message_names_field(args, name, capsys):
+    code, _, err = _run(["simulate"] + args, capsys)
+    assert code == 2
+    assert name in err
+
+
+@pytest.mark.parametrize("args", [BAD[0], BAD[1], BAD[10], BAD[16], BAD[19], BAD[22]],
+                         ids=["range", "not-a-number", "nan-limit", "dist-after-end",
+                              "slow-r", "n-points"])
+def test_bad_values_subprocess(args):
+    proc = _cli("simulate", "--json", *args)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
