@@ -427,7 +427,6 @@ _WIDGET_SYNC_BUG = ("BUG app/twomass_app/dashboard.py Dashboard._sync_widgets: s
                     "state")
 
 
-@pytest.mark.xfail(strict=True, reason=_WIDGET_SYNC_BUG)
 @pytest.mark.parametrize("query,name,expected", [
     ("slow_r=2.5", "slow_r", 2.5),                 # got 2.0 (r slider's old value)
     ("slow_r=0.05", "slow_r", 0.05),               # got 2.0
@@ -441,7 +440,6 @@ def test_bug_link_value_is_kept(dash_mod, query, name, expected):
     assert getattr(dash.state, name) == expected
 
 
-@pytest.mark.xfail(strict=True, reason=_WIDGET_SYNC_BUG)
 @pytest.mark.parametrize("first,second", [
     (dict(torque_limit=math.inf), dict(torque_limit=0.8)),   # got 1.2
     (dict(), dict(slow_r=3.0)),                               # got 2.0
@@ -465,9 +463,6 @@ def test_value_set_from_python_is_kept_when_widgets_already_match(dash_mod):
     assert dash.state.slow_r == 4.0
 
 
-@pytest.mark.xfail(strict=True, reason="BUG app/twomass_app/dashboard.py resolve(): a dropped field "
-                   "is checked at the Scenario default, but load_query keeps the state's current "
-                   "value, so the applied combination can still be invalid")
 def test_bug_load_query_on_non_default_state_leaves_valid_state(dash_mod):
     dash = dash_mod.Dashboard()
     dash.state.param.update(t_end=100.0, disturbance_time=80.0)

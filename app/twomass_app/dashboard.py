@@ -44,22 +44,34 @@ if (q !== undefined && ('?' + q) !== window.location.search) {
 """
 
 
-def resolve(values: dict) -> tuple[dict, list[str]]:
-    """Drop fields that make the combination invalid (cross-field checks), one at a time."""
+def resolve(given: dict, current: dict) -> tuple[dict, list[str]]:
+    """Combine the link's fields with the current ones so that the Scenario is valid.
+
+    Parameters
+    ----------
+    given : dict
+        Fields from the link (already valid one by one).
+    current : dict
+        The state's current field values (a valid combination).
+
+    Returns
+    -------
+    values, notices : dict, list of str
+        The fields of ``given`` that can be applied, and one notice per field of the
+        link that conflicts with the others (cross-field checks) and was dropped.
+    """
+    given = {k: v for k, v in given.items() if k in FIELDS}
     notices = []
-    values = dict(values)
-    for _ in range(len(FIELDS)):
+    while given:
         try:
-            tm.Scenario(**{k: v for k, v in values.items() if k in FIELDS})
-            return values, notices
+            tm.Scenario(**{**current, **given})
+            break
         except ValueError as exc:
             msg = str(exc)
-            bad = next((k for k in sorted(values, key=lambda k: msg.find(k) if k in msg else 1e9)
-                        if k in msg and k in FIELDS), None)
-            if bad is None:
-                break
-            notices.append(f"{bad}={values.pop(bad)!r} ignored: {msg}")
-    return {k: v for k, v in values.items() if k not in FIELDS}, notices + ["fields reset"]
+            named = sorted((k for k in given if k in msg), key=msg.find)
+            bad = named[0] if named else sorted(given)[0]
+            notices.append(f"{bad}={given.pop(bad)!r} ignored: {msg}")
+    return given, notices
 
 
 class Dashboard(pn.viewable.Viewer):
@@ -84,61 +96,95 @@ class Dashboard(pn.viewable.Viewer):
         self._widgets = self._make_widgets()
         self.columns = {o: self._column(o) for o in OBSERVERS}
         self._page_loaded = False
+        self._has_data = False
         self.state.param.watch(self._on_change, list(QUERY_KEYS))
         self.update()
 
     # -- widgets ---------------------------------------------------------
+    def _bind(self, widget, name, to_state=None, to_widget=None):
+        """Two-way link widget <-> state field; the state is the truth.
+
+        ``to_state(widget value)`` gives the field value (None: leave the state alone);
+        ``to_widget(field value)`` the widget value (None: leave the widget alone).
+        Widget updates made while syncing from the state never write back.
+        """
+        to_state = to_state or _clean
+        to_widget = to_widget or (lambda v: v)
+
+        def changed(event):
+            if not self._syncing:
+                value = to_state(event.new)
+                if value is not None:
+                    self._set(name, value)
+        widget.param.watch(changed, "value")
+        self._bindings.append((widget, name, to_widget))
+        return widget
+
     def _make_widgets(self):
         s = self.state
         w = {}
-        lo, hi = (math.log10(b) for b in s.param.inertia_ratio.bounds)
-        self.r0_slider = pn.widgets.FloatSlider(
-            name="Inertia ratio R0 (log scale)", start=lo, end=hi, step=0.01,
-            value=math.log10(s.inertia_ratio),
-            format=_log_formatter(), sizing_mode="stretch_width")
-        self.r0_slider.param.watch(lambda e: self._set("inertia_ratio", round(10 ** e.new, 6)),
-                                   "value")
-        w["view"] = pn.widgets.RadioButtonGroup.from_param(s.param.view, button_type="default")
+        self._bindings = []
+        self._syncing = False
+        lo, hi = s.param.inertia_ratio.bounds
+        self.r0_slider = self._bind(
+            pn.widgets.FloatSlider(name="Inertia ratio R0 (log scale)", start=math.log10(lo),
+                                   end=math.log10(hi), step=0.01, format=_log_formatter(),
+                                   value=math.log10(s.inertia_ratio), sizing_mode="stretch_width"),
+            "inertia_ratio", to_state=lambda v: _clamp(float(f"{10 ** v:.4g}"), lo, hi),
+            to_widget=math.log10)
+        w["view"] = self._bind(pn.widgets.RadioButtonGroup(options=list(s.param.view.objects),
+                                                           value=s.view), "view",
+                               to_state=lambda v: v)
         for name in ("err_JL", "err_JM", "err_Ks", "backlash", "ref_step", "disturbance_step",
                      "disturbance_time", "t_end", "fast_cutoff_ratio", "sample_time"):
-            w[name] = pn.widgets.FloatSlider.from_param(s.param[name], sizing_mode="stretch_width")
-        self.limit_off = pn.widgets.Checkbox(name="no torque limit",
-                                             value=math.isinf(s.torque_limit))
-        self.limit_slider = pn.widgets.FloatSlider(
-            name="Torque limit ±", start=0.2, end=5.0, step=0.05,
-            value=s.torque_limit if math.isfinite(s.torque_limit) else 1.2,
-            disabled=math.isinf(s.torque_limit), sizing_mode="stretch_width")
-        self.limit_off.param.watch(lambda e: self._sync_limit(), "value")
-        self.limit_slider.param.watch(lambda e: self._sync_limit(), "value")
-        self.r_default = pn.widgets.Checkbox(name="slow r = p = 1 + R0 (eq. 38)",
-                                             value=s.slow_r is None)
-        self.r_slider = pn.widgets.FloatSlider(name="slow observer r", start=0.1, end=20.0,
-                                               step=0.05, value=s.slow_r or 2.0,
-                                               disabled=s.slow_r is None,
-                                               sizing_mode="stretch_width")
-        self.r_default.param.watch(lambda e: self._sync_r(), "value")
-        self.r_slider.param.watch(lambda e: self._sync_r(), "value")
-        w["anti_windup"] = pn.widgets.Checkbox.from_param(s.param.anti_windup)
-        w["J_total"] = pn.widgets.FloatInput.from_param(s.param.J_total, width=120)
-        w["K_s"] = pn.widgets.FloatInput.from_param(s.param.K_s, width=120)
+            p = s.param[name]
+            start, end = p.softbounds or p.bounds
+            start = p.bounds[0] if start is None else start
+            end = p.bounds[1] if end is None else end
+            w[name] = self._bind(
+                pn.widgets.FloatSlider(name=p.label, start=start, end=end, step=p.step or 0.01,
+                                       value=_clamp(getattr(s, name), start, end),
+                                       sizing_mode="stretch_width"),
+                name, to_widget=lambda v, a=start, b=end: _clamp(v, a, b))
+        finite = math.isfinite(s.torque_limit)
+        self.limit_slider = self._bind(
+            pn.widgets.FloatSlider(name="Torque limit ±", start=0.2, end=5.0, step=0.05,
+                                   value=_clamp(s.torque_limit if finite else 1.2, 0.2, 5.0),
+                                   disabled=not finite, sizing_mode="stretch_width"),
+            "torque_limit", to_state=lambda v: None if self.limit_off.value else _clean(v),
+            to_widget=lambda v: _clamp(v, 0.2, 5.0) if math.isfinite(v) else None)
+        self.limit_off = self._bind(
+            pn.widgets.Checkbox(name="no torque limit", value=not finite), "torque_limit",
+            to_state=lambda off: math.inf if off else _clean(self.limit_slider.value),
+            to_widget=math.isinf)
+        self.r_slider = self._bind(
+            pn.widgets.FloatSlider(name="slow observer r", start=0.1, end=20.0, step=0.05,
+                                   value=_clamp(s.slow_r or 2.0, 0.1, 20.0),
+                                   disabled=s.slow_r is None, sizing_mode="stretch_width"),
+            "slow_r", to_state=lambda v: None if self.r_default.value else _clean(v),
+            to_widget=lambda v: None if v is None else _clamp(v, 0.1, 20.0))
+        self.r_default = self._bind(
+            pn.widgets.Checkbox(name="slow r = p = 1 + R0 (eq. 38)", value=s.slow_r is None),
+            "slow_r", to_state=lambda on: _PDEFAULT if on else _clean(self.r_slider.value),
+            to_widget=lambda v: v is None)
+        w["anti_windup"] = self._bind(pn.widgets.Checkbox(name="Anti-windup", value=s.anti_windup),
+                                      "anti_windup", to_state=bool)
+        for name in ("J_total", "K_s"):
+            p = s.param[name]
+            w[name] = self._bind(pn.widgets.FloatInput(name=p.label, value=getattr(s, name),
+                                                       start=p.bounds[0], end=p.bounds[1],
+                                                       width=120), name)
         self.preset = pn.widgets.Select(name="Preset", options=["—"] + list(PRESETS), width=260)
         self.preset.param.watch(self._apply_preset, "value")
         return w
 
     def _set(self, name, value):
+        value = None if value is _PDEFAULT else value
         if getattr(self.state, name) != value:
             try:
                 setattr(self.state, name, value)
             except ValueError as exc:
                 self._show([str(exc)])
-
-    def _sync_limit(self):
-        self.limit_slider.disabled = self.limit_off.value
-        self._set("torque_limit", math.inf if self.limit_off.value else self.limit_slider.value)
-
-    def _sync_r(self):
-        self.r_slider.disabled = self.r_default.value
-        self._set("slow_r", None if self.r_default.value else self.r_slider.value)
 
     def _apply_preset(self, event):
         if event.new in PRESETS:
@@ -147,19 +193,18 @@ class Dashboard(pn.viewable.Viewer):
             self.state.param.update(**values)
 
     def _sync_widgets(self):
-        """Reflect state values set from Python (URL, presets) in the custom widgets."""
+        """Show the state in every widget (values set from Python: URL, presets)."""
         s = self.state
-        target = math.log10(s.inertia_ratio)
-        if abs(self.r0_slider.value - target) > 1e-9:
-            self.r0_slider.value = target
-        if self.limit_off.value != math.isinf(s.torque_limit):
-            self.limit_off.value = math.isinf(s.torque_limit)
-        if math.isfinite(s.torque_limit) and self.limit_slider.value != s.torque_limit:
-            self.limit_slider.value = min(max(s.torque_limit, 0.2), 5.0)
-        if self.r_default.value != (s.slow_r is None):
-            self.r_default.value = s.slow_r is None
-        if s.slow_r is not None and self.r_slider.value != s.slow_r:
-            self.r_slider.value = min(max(s.slow_r, 0.1), 20.0)
+        self._syncing = True
+        try:
+            for widget, name, to_widget in self._bindings:
+                value = to_widget(getattr(s, name))
+                if value is not None and widget.value != value:
+                    widget.value = value
+            self.limit_slider.disabled = math.isinf(s.torque_limit)
+            self.r_slider.disabled = s.slow_r is None
+        finally:
+            self._syncing = False
 
     # -- layout ----------------------------------------------------------
     def _column(self, o):
@@ -206,6 +251,7 @@ class Dashboard(pn.viewable.Viewer):
             self._publish_url()
             return
         self.error = ""
+        self._has_data = True
         with pn.io.hold():
             for o in OBSERVERS:
                 self.figs[o].update(res)
@@ -237,17 +283,15 @@ class Dashboard(pn.viewable.Viewer):
         if self.notices:
             parts.append("Ignored in the link: " + "; ".join(html.escape(n) for n in self.notices))
         if self.error:
-            parts.append("Cannot compute this combination (showing the last valid one): "
-                         + html.escape(self.error))
+            shown = "showing the last valid one" if self._has_data else "nothing to show yet"
+            parts.append(f"Cannot compute this combination ({shown}): " + html.escape(self.error))
         self.notice.object = "<br>".join(parts)
         self.notice.visible = bool(parts)
 
     def load_query(self, query) -> list[str]:
         """Apply a URL query field by field; returns (and shows) the notices."""
         values, notices = parse_query(query)
-        merged = {k: getattr(self.state, k) for k in FIELDS}
-        merged.update({k: v for k, v in values.items() if k in FIELDS})
-        good, cross = resolve(merged)
+        good, cross = resolve(values, {k: getattr(self.state, k) for k in FIELDS})
         changed = {k: v for k, v in good.items() if getattr(self.state, k) != v}
         if "view" in values:
             changed["view"] = values["view"]
@@ -257,6 +301,18 @@ class Dashboard(pn.viewable.Viewer):
         for n in notices + cross:
             log.info("query: %s", re.sub(r"[^\x20-\x7e]", "?", n))
         return notices + cross
+
+
+_PDEFAULT = object()   # "r = p" chosen in the UI (None means "no value" to _bind)
+
+
+def _clean(v):
+    """Drop the float noise of slider steps (0.22999999999999998 -> 0.23)."""
+    return float(f"{float(v):.12g}")
+
+
+def _clamp(v, lo, hi):
+    return min(max(v, lo), hi)
 
 
 def _log_formatter():
