@@ -6,6 +6,7 @@ Prints medians from one run: the server-side cost of one full update (both obser
 designs, loops, frequency responses, three nonlinear simulations), and in headless Chromium the
 slider-change -> all-plots-updated latency of the dashboard next to the same figure for a
 trivial one-slider-one-line Panel app (benchmarks/trivial_app.py) served in the same run.
+"Updated" means: every named source holds new data and the next frame has been painted.
 """
 from __future__ import annotations
 
@@ -83,6 +84,8 @@ def browser_latency(page, url, sources, changes):
         page.wait_for_function("""(names) => names.every((n, k) =>
             Bokeh.documents[0].get_model_by_name(n).data !== window.__stamp[k])""",
                                arg=sources, timeout=30000, polling="raf")
+        # painted: one more animation frame has been rendered and the main thread is free
+        page.evaluate("() => new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)))")
         lat.append(time.perf_counter() - t0)
     return statistics.median(lat[WARMUP:])
 

@@ -89,12 +89,16 @@ class Dashboard(pn.viewable.Viewer):
         self.figs["fast"].speed.tags = [self.url_source]   # carries the source into the document
         self.notice = pn.pane.Alert("", alert_type="warning", visible=False,
                                     sizing_mode="stretch_width")
-        self.gains = {o: pn.pane.HTML("", height=360, sizing_mode="stretch_width")
-                      for o in OBSERVERS}   # fixed height: new text never re-lays out the page
+        # gains as Bokeh tables fed by sources: new numbers never re-lay out the page
+        self.gains_source = {o: ColumnDataSource(name=f"gains_{o}", data=_gains_data([]))
+                             for o in OBSERVERS}
+        self.gains = {o: _gains_table(self.gains_source[o], o) for o in OBSERVERS}
         self.copy = pn.widgets.Button(name="Copy link", button_type="primary", width=110)
         self.copy.js_on_click(code=_COPY_JS)
         self._widgets = self._make_widgets()
+        self.tabs = {}
         self.columns = {o: self._column(o) for o in OBSERVERS}
+        self.tabs["fast"].jslink(self.tabs["slow"], active="active", bidirectional=True)
         self._page_loaded = False
         self._has_data = False
         self.state.param.watch(self._on_change, list(QUERY_KEYS))
@@ -129,7 +133,7 @@ class Dashboard(pn.viewable.Viewer):
         self.r0_slider = self._bind(
             pn.widgets.FloatSlider(name="Inertia ratio R0 (log scale)", start=math.log10(lo),
                                    end=math.log10(hi), step=0.01, format=_log_formatter(),
-                                   value=math.log10(s.inertia_ratio), sizing_mode="stretch_width"),
+                                   value=math.log10(s.inertia_ratio), width=290),
             "inertia_ratio", to_state=lambda v: _clamp(float(f"{10 ** v:.4g}"), lo, hi),
             to_widget=math.log10)
         w["view"] = self._bind(pn.widgets.RadioButtonGroup(options=list(s.param.view.objects),
@@ -144,13 +148,13 @@ class Dashboard(pn.viewable.Viewer):
             w[name] = self._bind(
                 pn.widgets.FloatSlider(name=p.label, start=start, end=end, step=p.step or 0.01,
                                        value=_clamp(getattr(s, name), start, end),
-                                       sizing_mode="stretch_width"),
+                                       width=290),
                 name, to_widget=lambda v, a=start, b=end: _clamp(v, a, b))
         finite = math.isfinite(s.torque_limit)
         self.limit_slider = self._bind(
             pn.widgets.FloatSlider(name="Torque limit ±", start=0.2, end=5.0, step=0.05,
                                    value=_clamp(s.torque_limit if finite else 1.2, 0.2, 5.0),
-                                   disabled=not finite, sizing_mode="stretch_width"),
+                                   disabled=not finite, width=290),
             "torque_limit", to_state=lambda v: None if self.limit_off.value else _clean(v),
             to_widget=lambda v: _clamp(v, 0.2, 5.0) if math.isfinite(v) else None)
         self.limit_off = self._bind(
@@ -160,7 +164,7 @@ class Dashboard(pn.viewable.Viewer):
         self.r_slider = self._bind(
             pn.widgets.FloatSlider(name="slow observer r", start=0.1, end=20.0, step=0.05,
                                    value=_clamp(s.slow_r or 2.0, 0.1, 20.0),
-                                   disabled=s.slow_r is None, sizing_mode="stretch_width"),
+                                   disabled=s.slow_r is None, width=290),
             "slow_r", to_state=lambda v: None if self.r_default.value else _clean(v),
             to_widget=lambda v: None if v is None else _clamp(v, 0.1, 20.0))
         self.r_default = self._bind(
@@ -199,7 +203,7 @@ class Dashboard(pn.viewable.Viewer):
         try:
             for widget, name, to_widget in self._bindings:
                 value = to_widget(getattr(s, name))
-                if value is not None and widget.value != value:
+                if value is not None and not _same(widget.value, value):
                     widget.value = value
             self.limit_slider.disabled = math.isinf(s.torque_limit)
             self.r_slider.disabled = s.slow_r is None
@@ -209,8 +213,13 @@ class Dashboard(pn.viewable.Viewer):
     # -- layout ----------------------------------------------------------
     def _column(self, o):
         f = self.figs[o]
-        return pn.Column(self.gains[o], f.plant_mag, f.plant_phase, f.closed, f.pole_fig, f.speed,
-                         f.torque, sizing_mode="stretch_width")
+        self.tabs[o] = pn.Tabs(
+            ("Time responses", pn.Column(f.speed, f.torque, sizing_mode="stretch_width")),
+            ("Frequency responses", pn.Column(f.plant_mag, f.plant_phase, f.closed,
+                                              sizing_mode="stretch_width")),
+            ("Poles", pn.Column(f.pole_fig, sizing_mode="stretch_width")),
+            sizing_mode="stretch_width")
+        return pn.Column(self.gains[o], self.tabs[o], sizing_mode="stretch_width")
 
     def controls(self):
         w = self._widgets
@@ -240,7 +249,6 @@ class Dashboard(pn.viewable.Viewer):
 
     def update(self):
         """Recompute everything for the current state and push it in one message."""
-        self._sync_widgets()
         for o in OBSERVERS:
             self.columns[o].visible = self.state.view in ("both", o)
         try:
@@ -253,10 +261,11 @@ class Dashboard(pn.viewable.Viewer):
         self.error = ""
         self._has_data = True
         with pn.io.hold():
+            self._sync_widgets()
             for o in OBSERVERS:
                 self.figs[o].update(res)
-                self.gains[o].object = _gains_html(o, res.gains[o], res.metrics[o],
-                                                   res.metrics["pi"], res.verdict[o])
+                self.gains_source[o].data = _gains_data(
+                    _gains_rows(res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o]))
             self._publish_url()
             self._render_notice()
 
@@ -311,6 +320,13 @@ def _clean(v):
     return float(f"{float(v):.12g}")
 
 
+def _same(a, b):
+    """Equal, or floats within the noise that _clean removes (no echo to the browser)."""
+    if isinstance(a, float) and isinstance(b, float) and math.isfinite(a) and math.isfinite(b):
+        return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+    return a == b
+
+
 def _clamp(v, lo, hi):
     return min(max(v, lo), hi)
 
@@ -321,22 +337,33 @@ def _log_formatter():
     return CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
 
 
-def _gains_html(o, rows, metrics, pi_metrics, verdict) -> str:
-    title = "Fast observer (resonance ratio control)" if o == "fast" else "Slow observer"
-    body = "".join(f"<tr><td>{html.escape(n)}</td><td><b>{html.escape(v)}</b></td>"
-                   f"<td style='color:#777'>{html.escape(e)}</td></tr>" for n, v, e in rows)
-
+def _gains_rows(rows, metrics, pi_metrics, verdict) -> list[tuple[str, str, str]]:
+    """Gains rows plus the step-response metrics (PI baseline beside) and the verdict."""
     def m(d, k, fmt="{:.3g}"):
         v = d[k]
         return "∞" if isinstance(v, float) and math.isinf(v) else fmt.format(v)
-    perf = (f"<tr><td>overshoot / settling</td><td><b>{m(metrics, 'overshoot', '{:.1%}')} / "
-            f"{m(metrics, 'settling_time')} s</b></td><td style='color:#777'>PI: "
-            f"{m(pi_metrics, 'overshoot', '{:.1%}')} / {m(pi_metrics, 'settling_time')} s</td></tr>"
-            f"<tr><td>load dip / recovery</td><td><b>{m(metrics, 'dip')} / "
-            f"{m(metrics, 'recovery_time')} s</b></td><td style='color:#777'>PI: "
-            f"{m(pi_metrics, 'dip')} / {m(pi_metrics, 'recovery_time')} s</td></tr>")
-    ok = "stable" in verdict and "UNSTABLE" not in verdict and "NOT" not in verdict
-    color = "#2a7d2a" if ok else "#b00020"
-    return (f"<h4 style='margin:4px 0'>{title}</h4><table style='font-size:12px'>"
-            f"{body}{perf}</table><div style='font-size:12px;color:{color}'>"
-            f"{html.escape(verdict)}</div>")
+    return list(rows) + [
+        ("overshoot / settling", f"{m(metrics, 'overshoot', '{:.1%}')} / "
+         f"{m(metrics, 'settling_time')} s", f"PI: {m(pi_metrics, 'overshoot', '{:.1%}')} / "
+         f"{m(pi_metrics, 'settling_time')} s"),
+        ("load dip / recovery", f"{m(metrics, 'dip')} / {m(metrics, 'recovery_time')} s",
+         f"PI: {m(pi_metrics, 'dip')} / {m(pi_metrics, 'recovery_time')} s"),
+        ("verdict", verdict.split(";")[0], verdict.split(";")[-1].strip())]
+
+
+def _gains_data(rows) -> dict:
+    return {"quantity": [r[0] for r in rows], "value": [r[1] for r in rows],
+            "where": [r[2] for r in rows]}
+
+
+def _gains_table(source, o):
+    from bokeh.models import DataTable, TableColumn
+
+    title = "Fast observer (resonance ratio control)" if o == "fast" else "Slow observer"
+    table = DataTable(source=source, columns=[
+        TableColumn(field="quantity", title=title, width=150),
+        TableColumn(field="value", title="value", width=170),
+        TableColumn(field="where", title="paper / note", width=230)],
+        index_position=None, height=370, sizing_mode="stretch_width", row_height=24,
+        sortable=False, reorderable=False)
+    return pn.pane.Bokeh(table, sizing_mode="stretch_width")

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from bokeh.models import ColumnDataSource, DataRange1d, HoverTool, Range1d, Span
+from bokeh.models import ColumnDataSource, DataRange1d, HoverTool, Span
 from bokeh.plotting import figure
 
 COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
@@ -13,10 +13,15 @@ TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 DAMPING = (0.2, 0.5, 0.7)
 
 
+def _range():
+    """Auto range computed in the browser; not synced back (each sync costs a round trip)."""
+    return DataRange1d(syncable=False)
+
+
 def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **kw):
-    f = figure(title=title, height=height, sizing_mode="stretch_width", tools=TOOLS,
-               x_axis_type=x_axis_type, x_range=x_range if x_range is not None else DataRange1d(),
-               y_range=y_range if y_range is not None else DataRange1d(), **kw)
+    f = figure(title=title, height=height, sizing_mode="stretch_width", tools=TOOLS, 
+               x_axis_type=x_axis_type, x_range=x_range if x_range is not None else _range(),
+               y_range=y_range if y_range is not None else _range(), **kw)
     f.toolbar.logo = None
     return f
 
@@ -149,5 +154,4 @@ class ObserverFigures:
 
 def shared_ranges() -> dict:
     """Ranges shared by both observer columns (linked zoom)."""
-    return {"w": DataRange1d(), "t": DataRange1d(), "speed": DataRange1d(),
-            "torque": DataRange1d()}
+    return {"w": _range(), "t": _range(), "speed": _range(), "torque": _range()}
