@@ -96,7 +96,7 @@ class Dashboard(pn.viewable.Viewer):
         self.copy = pn.widgets.Button(name="Copy link", button_type="primary", width=110)
         self.copy.js_on_click(code=_COPY_JS)
         self._widgets = self._make_widgets()
-        self.tabs = {}
+        self.tabs, self._tab_figures = {}, {}
         self.columns = {o: self._column(o) for o in OBSERVERS}
         self.tabs["fast"].jslink(self.tabs["slow"], active="active", bidirectional=True)
         self._page_loaded = False
@@ -213,13 +213,21 @@ class Dashboard(pn.viewable.Viewer):
     # -- layout ----------------------------------------------------------
     def _column(self, o):
         f = self.figs[o]
-        self.tabs[o] = pn.Tabs(
-            ("Time responses", pn.Column(f.speed, f.torque, sizing_mode="stretch_width")),
-            ("Frequency responses", pn.Column(f.plant_mag, f.plant_phase, f.closed,
-                                              sizing_mode="stretch_width")),
-            ("Poles", pn.Column(f.pole_fig, sizing_mode="stretch_width")),
-            sizing_mode="stretch_width")
+        groups = [("Time responses", [f.speed, f.torque]),
+                  ("Frequency responses", [f.plant_mag, f.plant_phase, f.closed]),
+                  ("Poles", [f.pole_fig])]
+        self.tabs[o] = pn.Tabs(*[(name, pn.Column(*figs, sizing_mode="stretch_width"))
+                                 for name, figs in groups], sizing_mode="stretch_width")
+        self._tab_figures[o] = [figs for _, figs in groups]
+        self.tabs[o].param.watch(lambda e, o=o: self._show_tab(o), "active")
+        self._show_tab(o)
         return pn.Column(self.gains[o], self.tabs[o], sizing_mode="stretch_width")
+
+    def _show_tab(self, o):
+        """Figures of closed tabs are invisible, so an update paints only the open ones."""
+        for i, figs in enumerate(self._tab_figures[o]):
+            for f in figs:
+                f.visible = i == self.tabs[o].active
 
     def controls(self):
         w = self._widgets
