@@ -1,0 +1,22 @@
+#!/bin/sh
+# Start one twomass Panel process, configured by the environment (used by the Dockerfile and by
+# deploy/cluster.sh). Defaults work for `docker run -p 5006:5006` opened at localhost:5006.
+#   TWOMASS_PORT                 port to listen on                        (5006)
+#   TWOMASS_ADDRESS              address to bind                          (0.0.0.0)
+#   TWOMASS_ORIGINS              comma-separated allowed websocket origins (localhost:5006,127.0.0.1:5006)
+#                                never '*': list the public host name(s) of the proxy instead
+#   TWOMASS_TOKEN_EXPIRY         session-token expiry, seconds            (300)
+#   TWOMASS_THREADS              Panel thread pool size; empty = none      ()
+#   TWOMASS_SESSION_LIFETIME_MS  unused-session lifetime, ms              (15000)
+set -eu
+port="${TWOMASS_PORT:-5006}"
+origins="${TWOMASS_ORIGINS:-localhost:${port},127.0.0.1:${port}}"
+case ",$origins," in *",*,"*) echo "refusing TWOMASS_ORIGINS='*': name the allowed hosts" >&2; exit 2;; esac
+set -- panel serve app/ --address "${TWOMASS_ADDRESS:-0.0.0.0}" --port "$port" --liveness --warm \
+    --session-token-expiration "${TWOMASS_TOKEN_EXPIRY:-300}" \
+    --unused-session-lifetime "${TWOMASS_SESSION_LIFETIME_MS:-15000}"
+old_ifs=$IFS; IFS=,
+for o in $origins; do set -- "$@" --allow-websocket-origin="$o"; done
+IFS=$old_ifs
+if [ -n "${TWOMASS_THREADS:-}" ]; then set -- "$@" --num-threads "$TWOMASS_THREADS"; fi
+exec "$@"
