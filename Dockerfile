@@ -4,7 +4,8 @@ FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    NUMBA_CACHE_DIR=/opt/numba-cache \
+    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    TWOMASS_NUMBA_CACHE_SEED=/opt/numba-cache \
     TWOMASS_PORT=5006 \
     TWOMASS_ORIGINS=localhost:5006,127.0.0.1:5006 \
     TWOMASS_TOKEN_EXPIRY=300 \
@@ -18,7 +19,7 @@ COPY app ./app
 COPY deploy/serve.sh ./deploy/serve.sh
 # the project from its own pyproject with the tested constraints; kernels compiled at build time
 RUN python -m pip install -c constraints.txt . \
- && python -m twomass.cli warmup \
+ && NUMBA_CACHE_DIR=/opt/numba-cache python -m twomass.cli warmup \
  && useradd --system --uid 10001 --home /nonexistent --shell /usr/sbin/nologin twomass \
  && chmod -R a-w /srv/twomass \
  && chmod -R a+rX,a-w /opt/numba-cache

@@ -56,6 +56,7 @@ def one_session(url, changes, latencies, errors, hold: threading.Event | None = 
     """Open a session, change a slider `changes` times, record latencies (s) and errors."""
     import panel  # noqa: F401  (registers Panel's models for the client document)
     from bokeh.client import pull_session
+    from bokeh.events import DocumentReady
     from bokeh.models import Slider
 
     try:
@@ -71,6 +72,8 @@ def one_session(url, changes, latencies, errors, hold: threading.Event | None = 
         session.close()
         return
     slider = sliders[0]
+    # what BokehJS sends once the page is rendered; Panel sends held updates only after it
+    doc.callbacks.send_event(DocumentReady())
     state = {"i": 0, "t0": 0.0, "values": [round(-0.3 + 0.03 * k, 2) for k in range(changes)]}
     timer = {}
 
@@ -147,7 +150,7 @@ def soak(url, n, pids, batch=10):
         for t in threads:
             t.join(TIMEOUT)
         errors += err
-    time.sleep(6.0)  # unused-session lifetime of the servers started here is 2 s
+    time.sleep(8.0)  # servers started here drop unused sessions after 2 s, checked every 1 s
     return mem0, rss_mb(pids), len(errors)
 
 
@@ -170,12 +173,12 @@ def single(env):
         port = s.getsockname()[1]
     e = dict(os.environ, TWOMASS_PORT=str(port), TWOMASS_ADDRESS="127.0.0.1", **env)
     proc = subprocess.Popen(["sh", "deploy/serve.sh"], cwd=ROOT, env=e, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+                            stderr=subprocess.DEVNULL)
     try:
         wait_http(f"http://127.0.0.1:{port}/liveness")
         yield f"http://127.0.0.1:{port}/app", app_pids([proc.pid])
     finally:
-        os.killpg(proc.pid, 15)
+        proc.terminate()
         proc.wait(20)
 
 
@@ -201,7 +204,7 @@ def main():
     ap.add_argument("--soak", type=int, default=500)
     args = ap.parse_args()
     ks = [int(k) for k in args.ks.split(",")]
-    env = {"TWOMASS_SESSION_LIFETIME_MS": "2000"}
+    env = {"TWOMASS_SESSION_LIFETIME_MS": "2000", "TWOMASS_CHECK_SESSIONS_MS": "1000"}
     results = {}
     for layout, ctx in (("1 process", single), ("nginx + 2 processes", cluster)):
         with ctx(env) as (url, pids):

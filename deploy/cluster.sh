@@ -14,10 +14,12 @@ start)
     ups=""
     for i in $(seq "$n"); do
         port=$(free_port)
+        # serve.sh execs panel, so the recorded pid is the server's own
         TWOMASS_PORT=$port TWOMASS_ADDRESS=127.0.0.1 \
         TWOMASS_ORIGINS="127.0.0.1:$proxy,localhost:$proxy,127.0.0.1:$port" \
         TWOMASS_SESSION_LIFETIME_MS=${TWOMASS_SESSION_LIFETIME_MS:-15000} \
-            setsid sh deploy/serve.sh > "$dir/app$i.log" 2>&1 &
+        TWOMASS_CHECK_SESSIONS_MS=${TWOMASS_CHECK_SESSIONS_MS:-17000} \
+            sh deploy/serve.sh > "$dir/app$i.log" 2>&1 &
         echo $! >> "$dir/app.pids"
         echo "$port" >> "$dir/app.ports"
         ups="$ups server 127.0.0.1:$port;"
@@ -33,7 +35,11 @@ start)
 stop)
     [ -f "$dir/nginx.pid" ] && kill "$(cat "$dir/nginx.pid")" 2>/dev/null || true
     if [ -f "$dir/app.pids" ]; then
-        for pid in $(cat "$dir/app.pids"); do kill -- "-$pid" 2>/dev/null || kill "$pid" 2>/dev/null || true; done
+        for pid in $(cat "$dir/app.pids"); do kill "$pid" 2>/dev/null || true; done
+        for pid in $(cat "$dir/app.pids"); do
+            for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.2; done
+            kill -9 "$pid" 2>/dev/null || true
+        done
     fi
     rm -f "$dir/app.pids" "$dir/app.ports"
     ;;

@@ -8,13 +8,19 @@
 #   TWOMASS_TOKEN_EXPIRY         session-token expiry, seconds            (300)
 #   TWOMASS_THREADS              Panel thread pool size; empty = none      ()
 #   TWOMASS_SESSION_LIFETIME_MS  unused-session lifetime, ms              (15000)
+#   TWOMASS_CHECK_SESSIONS_MS    how often unused sessions are looked for, ms (17000)
 set -eu
+# kernels compiled at image build sit in a read-only seed; numba wants a writable cache dir
+if [ -n "${TWOMASS_NUMBA_CACHE_SEED:-}" ] && [ -d "$TWOMASS_NUMBA_CACHE_SEED" ] && [ -n "${NUMBA_CACHE_DIR:-}" ]; then
+    mkdir -p "$NUMBA_CACHE_DIR" && cp -R "$TWOMASS_NUMBA_CACHE_SEED/." "$NUMBA_CACHE_DIR/"
+fi
 port="${TWOMASS_PORT:-5006}"
 origins="${TWOMASS_ORIGINS:-localhost:${port},127.0.0.1:${port}}"
 case ",$origins," in *",*,"*) echo "refusing TWOMASS_ORIGINS='*': name the allowed hosts" >&2; exit 2;; esac
 set -- panel serve app/ --address "${TWOMASS_ADDRESS:-0.0.0.0}" --port "$port" --liveness --warm \
     --session-token-expiration "${TWOMASS_TOKEN_EXPIRY:-300}" \
-    --unused-session-lifetime "${TWOMASS_SESSION_LIFETIME_MS:-15000}"
+    --unused-session-lifetime "${TWOMASS_SESSION_LIFETIME_MS:-15000}" \
+    --check-unused-sessions "${TWOMASS_CHECK_SESSIONS_MS:-17000}"
 old_ifs=$IFS; IFS=,
 for o in $origins; do set -- "$@" --allow-websocket-origin="$o"; done
 IFS=$old_ifs

@@ -14,7 +14,11 @@ NAME="twomass-check-$$"
 DOCKERD_PID=""
 
 cleanup() {
+    status=$?
     set +e
+    if [ "$status" != 0 ] && [ -n "$DOCKERD_PID" ]; then
+        echo "== failed ($status): container log"; "${DOCKER[@]}" logs "$NAME" 2>&1 | tail -40
+    fi
     if [ -n "$DOCKERD_PID" ]; then
         "${DOCKER[@]}" rm -f "$NAME" >/dev/null 2>&1
         "${DOCKER[@]}" rmi -f "$IMAGE" python:3.11-slim >/dev/null 2>&1
@@ -22,8 +26,12 @@ cleanup() {
         for _ in $(seq 50); do kill -0 "$DOCKERD_PID" 2>/dev/null || break; sleep 0.2; done
         kill -9 "$DOCKERD_PID" 2>/dev/null
     fi
-    umount -R "$WORK/rootfs/proc" "$WORK/rootfs/sys" 2>/dev/null
+    # the engine leaves bind mounts (network namespaces) under its roots: unmount, then remove
+    awk -v w="$WORK" 'index($2, w) == 1 {print $2}' /proc/mounts | sort -r | while read -r m; do
+        umount -l "$m" 2>/dev/null
+    done
     rm -rf "$WORK"
+    exit "$status"
 }
 trap cleanup EXIT
 

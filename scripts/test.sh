@@ -1,9 +1,17 @@
 #!/usr/bin/env bash
-# Install twomass with its test dependencies (and Debian's chromium for the browser tests), then run every test.
+# Install twomass with its test dependencies (and Debian's chromium for the browser tests), then run
+# every test (tests/test_docker.py builds and checks the Docker image: needs root for its private
+# Docker engine; TWOMASS_SKIP_DOCKER=1 leaves it out).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ "$(id -u)" = 0 ] && ! command -v chromium >/dev/null 2>&1; then
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+if [ "$(id -u)" = 0 ]; then
+    missing=""
+    command -v chromium >/dev/null 2>&1 || missing="$missing chromium"
+    command -v nginx >/dev/null 2>&1 || missing="$missing nginx-light"
+    if [ -n "$missing" ]; then
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing >/dev/null
+    fi
 fi
 python3 -m pip install -q -c constraints.txt -e ".[test]"
+python3 -m twomass.cli warmup
 python3 -m pytest -q

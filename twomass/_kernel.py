@@ -31,7 +31,20 @@ N_LEVELS = 60          # levels of the binary step table
 N_METRICS = 8
 N_REC = 8              # recorded channels: ω_M, ω_L, T_M, T_s, d̂, T_L, θ, T_cmd
 
-_cache = dict(cache=True, nogil=True, fastmath=False)
+def _can_cache() -> bool:
+    """numba refuses cache=True (at decoration) where no cache directory is writable."""
+    try:
+        njit(cache=True)(lambda: 0)
+    except RuntimeError:
+        import warnings
+
+        warnings.warn("twomass: no writable numba cache directory (set NUMBA_CACHE_DIR); "
+                      "kernels are compiled in memory on first use", RuntimeWarning, stacklevel=2)
+        return False
+    return True
+
+
+_cache = dict(cache=_can_cache(), nogil=True, fastmath=False)
 
 # flat float workspace (one array argument keeps numba's per-call overhead low)
 W_X, W_X1, W_XM, W_Y, W_Z, W_C, W_T = 0, 5, 10, 15, 20, 25, 30
@@ -621,7 +634,7 @@ def _run_metrics(p, out):
     metrics(t, rec[1], rec[0], rec[2], p[P_REF], p[P_DIST], p[P_TD], p[P_LIM], div, out)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=_cache["cache"], parallel=True)
 def batch_metrics(P, out):
     """Metrics of every row of P (n x N_PARAMS) into out (n x N_METRICS)."""
     for i in prange(P.shape[0]):

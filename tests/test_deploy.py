@@ -1,0 +1,74 @@
+"""Scale-out layout on loopback: nginx (sticky sessions, websockets) in front of 2 app processes.
+
+Uses deploy/cluster.sh and the same bokeh.client driver as benchmarks/bench_load.py: a few
+concurrent sessions each change a slider and must all get their updates, with no error and no
+traceback in the servers' logs. Skipped where nginx is missing and cannot be installed (not root).
+"""
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+pytestmark = pytest.mark.skipif(shutil.which("nginx") is None and os.geteuid() != 0,
+                                reason="nginx not installed and not root to install it")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    d = tempfile.mkdtemp(prefix="twomass-cluster-")
+    env = dict(os.environ, TWOMASS_SESSION_LIFETIME_MS="2000", TWOMASS_CHECK_SESSIONS_MS="1000")
+    try:
+        out = subprocess.run(["bash", "deploy/cluster.sh", "start", d, "2"], cwd=ROOT, env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        yield out.stdout.strip().splitlines()[-1], Path(d)
+    finally:
+        subprocess.run(["bash", "deploy/cluster.sh", "stop", d], cwd=ROOT, timeout=120)
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_concurrent_sessions_through_nginx(cluster):
+    from bench_load import one_session
+
+    base, d = cluster
+    latencies, errors = [], []
+    threads = [threading.Thread(target=one_session, args=(base + "/app", 3, latencies, errors))
+               for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(180)
+    assert not errors, errors[:3]
+    assert len(latencies) == 18
+    logs = "".join(p.read_text() for p in d.glob("app*.log"))
+    assert "Traceback" not in logs
+    # both processes served sessions (sticky hashing spreads new clients)
+    served = [p.read_text().count("WebSocket connection opened") for p in sorted(d.glob("app*.log"))]
+    assert all(n > 0 for n in served), served
+
+
+def test_cookie_pins_a_client_to_one_process(cluster):
+    import urllib.request
+
+    base, _ = cluster
+    with urllib.request.urlopen(base + "/app", timeout=30) as r:
+        cookie = r.headers["Set-Cookie"]
+    assert cookie.startswith("twomass_route=")
+    key = cookie.split(";")[0]
+    req = urllib.request.Request(base + "/app", headers={"Cookie": key})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        assert r.headers["Set-Cookie"].split(";")[0] == key   # same route key kept
+
+
+def test_serve_script_refuses_wildcard_origin():
+    out = subprocess.run(["sh", "deploy/serve.sh"], cwd=ROOT, capture_output=True, text=True,
+                         env=dict(os.environ, TWOMASS_ORIGINS="*"), timeout=30)
+    assert out.returncode == 2 and "refusing" in out.stderr
