@@ -6,7 +6,6 @@ Used by the accuracy tests and by benchmarks/bench_sim.py.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from scipy.integrate import solve_ivp

@@ -86,7 +86,7 @@ def compute(state) -> Results:
     scen = {o: state.scenario(o) for o in OBSERVERS + ("pi",)}
     base = scen["fast"]
     w = frequency_grid(base)
-    nominal, real = base.nominal_plant(), base.real_plant()
+    real = base.real_plant()
     res.marks = {"omega_a": real.omega_a, "omega_r": real.omega_r,
                  "torque_limit": base.torque_limit}
     pi_loop = scen["pi"].loop()

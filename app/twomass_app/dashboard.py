@@ -7,7 +7,6 @@ import math
 import re
 
 import panel as pn
-import param
 from bokeh.models import ColumnDataSource, CustomJS
 
 import twomass as tm

@@ -153,14 +153,3 @@ def parse_query(query) -> tuple[dict, list[str]]:
         if value is not None:
             values[key] = None if value == "p" else value
     return values, notices
-
-
-def apply_values(state: DashboardState, values: dict) -> list[str]:
-    """Set values one by one (a rejected one keeps its old value); returns notices."""
-    notices = []
-    for key, value in values.items():
-        try:
-            setattr(state, key, value)
-        except (ValueError, TypeError) as exc:  # param's own checks (should not happen)
-            notices.append(f"{key}: {str(exc)[:80]}")
-    return notices
