@@ -209,6 +209,8 @@ def main():
     for layout, ctx in (("1 process", single), ("nginx + 2 processes", cluster)):
         with ctx(env) as (url, pids):
             one_session(url, 2, [], [])  # warm the server (imports, kernels)
+            time.sleep(4.0)              # ... and let that session be dropped
+            start_mem = rss_mb(pids)
             for k in ks:
                 r = run_k(url, k, args.changes, pids)
                 results[(layout, k)] = r
@@ -219,8 +221,10 @@ def main():
                       flush=True)
             if layout == "nginx + 2 processes" and args.soak:
                 m0, m1, nerr = soak(url, args.soak, pids)
-                print(f"soak: {args.soak} sessions came and went, errors={nerr}, RSS {m0:.0f} -> "
-                      f"{m1:.0f} MB (delta {m1 - m0:+.0f} MB; target within 50 MB)", flush=True)
+                print(f"soak: {args.soak} sessions came and went, errors={nerr}; RSS at the start "
+                      f"of this layout {start_mem:.0f} MB, before the soak {m0:.0f} MB, after "
+                      f"{m1:.0f} MB (delta to the start {m1 - start_mem:+.0f} MB; target within "
+                      f"50 MB)", flush=True)
     if (("nginx + 2 processes", 1) in results) and (("nginx + 2 processes", max(ks)) in results):
         r1, rk = results[("nginx + 2 processes", 1)], results[("nginx + 2 processes", max(ks))]
         print(f"nginx + 2 processes: p95 at K={max(ks)} / p95 at K=1 = {rk['p95'] / r1['p95']:.2f}x "
