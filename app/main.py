@@ -3,7 +3,7 @@ import logging
 
 import panel as pn
 
-from twomass_app.dashboard import Dashboard
+from twomass_app.dashboard import Dashboard, release_memory
 
 pn.extension(notifications=False)
 logging.getLogger("twomass.app").setLevel(logging.INFO)
@@ -12,4 +12,5 @@ dashboard = Dashboard()
 if pn.state.session_args:
     dashboard.load_query(pn.state.session_args)
 pn.state.onload(dashboard.page_loaded)
+pn.state.on_session_destroyed(release_memory)
 dashboard.servable(title="twomass: fast vs slow disturbance observer")

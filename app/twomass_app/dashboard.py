@@ -43,6 +43,18 @@ if (q !== undefined && ('?' + q) !== window.location.search) {
 """
 
 
+def release_memory(session_context) -> None:
+    """After a session ends: collect garbage and hand freed heap back to the OS (glibc)."""
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
+
+
 def resolve(given: dict, current: dict) -> tuple[dict, list[str]]:
     """Combine the link's fields with the current ones so that the Scenario is valid.
 
