@@ -32,7 +32,7 @@ from . import cdm
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
-__all__ = ["ClosedLoop", "Margins", "closed_loop", "LOOP_NAMES"]
+__all__ = ["ClosedLoop", "Margins", "closed_loop", "design_observer", "LOOP_NAMES"]
 
 #: Transfer functions every :class:`ClosedLoop` provides.
 LOOP_NAMES = ("ref_to_omega_M", "ref_to_omega_L", "load_to_omega_M", "load_to_omega_L",
@@ -264,6 +264,31 @@ class ClosedLoop:
         return Margins(gm, pm, w_gm, w_pm)
 
 
+def design_observer(design, fast_cutoff_ratio: float = 20.0) -> DisturbanceObserver:
+    """The observer of a design as it runs on a plant.
+
+    Parameters
+    ----------
+    design : FastDesign, SlowDesign or PIDesign
+        The design.
+    fast_cutoff_ratio : float, optional
+        The fast observer's cut-off is ``fast_cutoff_ratio * omega_r`` of the
+        nominal plant (eq. 3); ``inf`` gives the ideal observer (eq. 15).
+        Ignored for the other designs.
+
+    Returns
+    -------
+    DisturbanceObserver
+    """
+    from .design import FastDesign
+
+    if isinstance(design, FastDesign):
+        if not fast_cutoff_ratio > 0:
+            raise ValueError(f"fast_cutoff_ratio must be positive, got {fast_cutoff_ratio!r}")
+        return design.observer(fast_cutoff_ratio * design.plant.omega_r)
+    return design.observer()
+
+
 def closed_loop(design, plant: TwoMassPlant | None = None, *,
                 fast_cutoff_ratio: float = 20.0) -> ClosedLoop:
     """Apply a nominal design to a real plant.
@@ -283,12 +308,5 @@ def closed_loop(design, plant: TwoMassPlant | None = None, *,
     -------
     ClosedLoop
     """
-    from .design import FastDesign
-
-    if isinstance(design, FastDesign):
-        if not fast_cutoff_ratio > 0:
-            raise ValueError(f"fast_cutoff_ratio must be positive, got {fast_cutoff_ratio!r}")
-        observer = design.observer(fast_cutoff_ratio * design.plant.omega_r)
-    else:
-        observer = design.observer()
-    return ClosedLoop(design.plant if plant is None else plant, design.Kp, design.KI, observer)
+    return ClosedLoop(design.plant if plant is None else plant, design.Kp, design.KI,
+                      design_observer(design, fast_cutoff_ratio))

@@ -28,6 +28,7 @@ from typing import Iterable
 import numpy as np
 
 from . import _kernel as K
+from .loops import design_observer
 from .scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup", "METRIC_NAMES"]
@@ -91,16 +92,9 @@ def _params(scenario: Scenario, n_steps: int) -> np.ndarray:
     s = scenario
     real = s.real_plant()
     design = s.design()
-    nominal = design.plant
-    if s.observer == "fast":
-        obs = design.observer(s.fast_cutoff_ratio * nominal.omega_r)
-        w_o = obs.omega_o
-    elif s.observer == "slow":
-        obs = design.observer()
-        w_o = obs.omega_o
-    else:  # the estimate is still computed (shown as d̂) but not fed back
-        obs = design.observer()
-        w_o = s.fast_cutoff_ratio * nominal.omega_r
+    obs = design_observer(design, s.fast_cutoff_ratio)
+    # plain PI: the estimate is still computed (shown as d̂) at the fast cut-off, not fed back
+    w_o = obs.omega_o if math.isfinite(obs.omega_o) else s.fast_cutoff_ratio * design.plant.omega_r
     p = np.empty(K.N_PARAMS)
     p[K.P_JM], p[K.P_JL], p[K.P_KS] = real.J_M, real.J_L, real.K_s
     p[K.P_KP], p[K.P_KI] = design.Kp, design.KI

@@ -268,23 +268,21 @@ class Dashboard(pn.viewable.Viewer):
 
     def update(self):
         """Recompute everything for the current state and push it in one message."""
-        for o in OBSERVERS:
-            self.columns[o].visible = self.state.view in ("both", o)
-        try:
-            res = compute(self.state)
-        except ValueError as exc:
-            self.error = str(exc)
-            self._render_notice()
-            self._publish_url()
-            return
-        self.error = ""
-        self._has_data = True
         with pn.io.hold():
             self._sync_widgets()
             for o in OBSERVERS:
-                self.figs[o].update(res)
-                self.gains_source[o].data = _gains_data(
-                    _gains_rows(res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o]))
+                self.columns[o].visible = self.state.view in ("both", o)
+            try:
+                res = compute(self.state)
+            except ValueError as exc:   # invalid combination: keep the last data, say why
+                self.error = str(exc)
+            else:
+                self.error = ""
+                self._has_data = True
+                for o in OBSERVERS:
+                    self.figs[o].update(res)
+                    self.gains_source[o].data = _gains_data(_gains_rows(
+                        res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o]))
             self._publish_url()
             self._render_notice()
 
