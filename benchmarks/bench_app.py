@@ -6,12 +6,15 @@ Prints medians from one run: the server-side cost of one full update (both obser
 designs, loops, frequency responses, three nonlinear simulations), and in headless Chromium the
 slider-change -> all-plots-updated latency of the dashboard next to the same figure for a
 trivial one-slider-one-line Panel app (benchmarks/trivial_app.py) served in the same run.
-"Updated" means: every named source holds new data and the next frame has been painted.
+"Updated" means: every source of the plots and tables on screen holds new data and the next
+frame has been painted. The dashboard sends a closed tab's data when the tab is opened, so the
+tab-switch latency after a change is measured too.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import socket
 import statistics
 import subprocess
@@ -33,11 +36,12 @@ def free_port():
 
 
 @contextlib.contextmanager
-def serve(target, path):
+def serve(target, path, env=None):
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "panel", "serve", str(target), "--address",
                              "127.0.0.1", "--port", str(port),
                              f"--allow-websocket-origin=127.0.0.1:{port}"], cwd=ROOT,
+                            env={**os.environ, **(env or {})},
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}/{path}"
     try:
@@ -66,7 +70,16 @@ def server_side(changes):
     return statistics.median(times)
 
 
-def browser_latency(page, url, sources, changes):
+_STAMP = """(names) => { window.__stamp = names.map(n =>
+    Bokeh.documents[0].get_model_by_name(n).data); }"""
+_CHANGED = """(names) => names.every((n, k) =>
+    Bokeh.documents[0].get_model_by_name(n).data !== window.__stamp[k])"""
+_PAINTED = "() => new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)))"
+
+
+def browser_latency(page, url, sources, changes, tab_sources=None):
+    """Median key press -> painted latency; with ``tab_sources`` also the median latency
+    of opening the second tab after a change (until those sources are updated and painted)."""
     page.goto(url)
     ready = " && ".join(f"Bokeh.documents[0].get_model_by_name('{s}') && "
                         f"Bokeh.documents[0].get_model_by_name('{s}').data" for s in sources)
@@ -75,19 +88,28 @@ def browser_latency(page, url, sources, changes):
     time.sleep(1.0)
     handle = page.locator(".noUi-handle").nth(1 if len(sources) > 1 else 0)
     handle.focus()
-    lat = []
+    lat, tab = [], []
     for i in range(changes + WARMUP):
-        page.evaluate("""(names) => { window.__stamp = names.map(n => {
-            const m = Bokeh.documents[0].get_model_by_name(n); return m.data; }); }""", sources)
+        page.evaluate(_STAMP, sources)
         t0 = time.perf_counter()
         page.keyboard.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
-        page.wait_for_function("""(names) => names.every((n, k) =>
-            Bokeh.documents[0].get_model_by_name(n).data !== window.__stamp[k])""",
-                               arg=sources, timeout=30000, polling="raf")
+        page.wait_for_function(_CHANGED, arg=sources, timeout=30000, polling="raf")
         # painted: one more animation frame has been rendered and the main thread is free
-        page.evaluate("() => new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)))")
+        page.evaluate(_PAINTED)
         lat.append(time.perf_counter() - t0)
-    return statistics.median(lat[WARMUP:])
+        if tab_sources and i % 5 == 4:
+            page.evaluate(_STAMP, tab_sources)
+            tab_el = page.locator(".bk-tab", has_text="Frequency responses").first.element_handle()
+            t0 = time.perf_counter()
+            tab_el.evaluate("e => e.click()")
+            page.wait_for_function(_CHANGED, arg=tab_sources, timeout=30000, polling="raf")
+            page.evaluate(_PAINTED)
+            tab.append(time.perf_counter() - t0)
+            page.locator(".bk-tab", has_text="Time responses").first.click()
+            page.evaluate(_PAINTED)
+            time.sleep(0.3)
+            handle.focus()
+    return statistics.median(lat[WARMUP:]), (statistics.median(tab[1:]) if tab else None)
 
 
 def main():
@@ -101,15 +123,20 @@ def main():
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
         page = browser.new_page(viewport={"width": 1500, "height": 1200})
-        with serve(ROOT / "benchmarks" / "trivial_app.py", "trivial_app") as url:
-            t_triv = browser_latency(page, url, ["trivial"], args.changes)
+        trivial = ROOT / "benchmarks" / "trivial_app.py"
+        with serve(trivial, "trivial_app") as url:
+            t_triv, _ = browser_latency(page, url, ["trivial"], args.changes)
         with serve(ROOT / "app", "app") as url:
-            t_app = browser_latency(page, url, ["time_fast", "time_slow", "freq_fast",
-                                                "freq_slow"], args.changes)
+            t_app, t_tab = browser_latency(page, url, ["time_fast", "time_slow", "gains_fast",
+                                                       "gains_slow"], args.changes,
+                                           tab_sources=["freq_fast", "freq_slow"])
         browser.close()
-    print(f"browser slider -> all plots updated, median of {args.changes}: "
-          f"trivial app {t_triv * 1e3:.0f} ms, twomass dashboard {t_app * 1e3:.0f} ms, "
-          f"ratio {t_app / t_triv:.2f}x (target <= 1.5x)")
+    print(f"browser key press -> all plots on screen updated and painted, median of "
+          f"{args.changes}:\n"
+          f"  trivial app                     {t_triv * 1e3:5.0f} ms\n"
+          f"  twomass dashboard               {t_app * 1e3:5.0f} ms   ratio "
+          f"{t_app / t_triv:.2f}x (target <= 1.5x)\n"
+          f"  then opening the frequency tab  {t_tab * 1e3:5.0f} ms (its data is sent on opening)")
 
 
 if __name__ == "__main__":

@@ -291,6 +291,7 @@ def _figures(dash):
 
 def _check_data(dash, compute_mod):
     state = dash.state
+    view = state.view
     pi = tm.simulate(state.scenario("pi"))
     for o in ("fast", "slow"):
         scen = state.scenario(o)
@@ -303,6 +304,8 @@ def _check_data(dash, compute_mod):
         np.testing.assert_allclose(np.asarray(data["pi_omega_L"]), pi.omega_L, rtol=1e-12)
         np.testing.assert_allclose(np.asarray(data["pi_T_M"]), pi.T_M, rtol=1e-12)
 
+        state.view = "both"              # hidden columns and tabs get their data when shown
+        dash.tabs[o].active = 1
         loop = scen.loop()
         w = np.logspace(-2, 2.5, compute_mod.N_FREQ) * math.sqrt(scen.K_s / scen.J_total)
         np.testing.assert_allclose(np.asarray(figs.freq.data["w"], dtype=float), w, rtol=1e-6)
@@ -314,10 +317,13 @@ def _check_data(dash, compute_mod):
             np.testing.assert_allclose(got, 20 * np.log10(np.abs(fr[name])), rtol=1e-5, atol=1e-5,
                                        err_msg=f"{o} {col}")
 
+        dash.tabs[o].active = 2
         for src, real in ((figs.pole_real, True), (figs.pole_nom, False)):
             p = scen.loop(real=real).poles
             np.testing.assert_allclose(np.asarray(src.data["x"]), p.real, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(np.asarray(src.data["y"]), p.imag, rtol=1e-12, atol=1e-12)
+        dash.tabs[o].active = 0
+        state.view = view
 
 
 def test_sources_hold_twomass_results_default(dash_mod, compute_mod):
@@ -469,3 +475,20 @@ def test_bug_load_query_on_non_default_state_leaves_valid_state(dash_mod):
     dash.load_query("t_end=30&disturbance_time=50")
     assert dash.error == ""
     _assert_valid(dash.state)
+
+
+def test_hidden_tab_gets_current_data_when_opened(dash_mod, compute_mod):
+    dash = dash_mod.Dashboard()
+    assert dash.figs["fast"].freq.data == {}          # never shown yet: nothing sent
+    dash.tabs["fast"].active = 1
+    before = np.array(dash.figs["fast"].freq.data["obs_db"])
+    dash.tabs["fast"].active = 0
+    dash.state.err_JL = -0.3                       # time tab open: frequency data waits
+    np.testing.assert_array_equal(dash.figs["fast"].freq.data["obs_db"], before)
+    dash.tabs["fast"].active = 1
+    scen = dash.state.scenario("fast")
+    w = np.asarray(dash.figs["fast"].freq.data["w"], dtype=float)
+    want = 20 * np.log10(np.abs(scen.loop().frequency_response(w, ("plant_observed",))["plant_observed"]))
+    np.testing.assert_allclose(dash.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
+    assert not np.allclose(want, before)
+

@@ -46,7 +46,8 @@ def _deg(h):
 
 
 def _poles(p):
-    return {"x": p.real.astype(float), "y": p.imag.astype(float)}
+    # a handful of numbers: plain lists travel inline (a numpy column costs a websocket buffer)
+    return {"x": p.real.tolist(), "y": p.imag.tolist()}
 
 
 def _fmt(v):

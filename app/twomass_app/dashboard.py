@@ -12,7 +12,7 @@ from bokeh.models import ColumnDataSource, CustomJS
 import twomass as tm
 
 from .compute import OBSERVERS, compute
-from .figures import ObserverFigures, shared_ranges
+from .figures import GROUPS, ObserverFigures, legend_html, shared_ranges
 from .state import FIELDS, QUERY_KEYS, DashboardState, parse_query, to_query
 
 log = logging.getLogger("twomass.app")
@@ -37,9 +37,12 @@ if (navigator.clipboard && window.isSecureContext) {
 """
 _URL_JS = """
 const q = cb_obj.data.query[0];
-if (q !== undefined && ('?' + q) !== window.location.search) {
-  window.history.replaceState(null, '', window.location.pathname + '?' + q + window.location.hash);
-}
+// replaceState costs a few ms: do it when the plots have been painted
+(window.requestIdleCallback || setTimeout)(() => {
+  if (q !== undefined && ('?' + q) !== window.location.search) {
+    window.history.replaceState(null, '', window.location.pathname + '?' + q + window.location.hash);
+  }
+});
 """
 
 
@@ -107,11 +110,13 @@ class Dashboard(pn.viewable.Viewer):
         self.copy = pn.widgets.Button(name="Copy link", button_type="primary", width=110)
         self.copy.js_on_click(code=_COPY_JS)
         self._widgets = self._make_widgets()
-        self.tabs, self._tab_figures = {}, {}
+        self.tabs = {}
         self.columns = {o: self._column(o) for o in OBSERVERS}
         self.tabs["fast"].jslink(self.tabs["slow"], active="active", bidirectional=True)
         self._page_loaded = False
         self._has_data = False
+        self._results = None
+        self._pending = {o: set() for o in OBSERVERS}   # groups not yet sent (hidden tabs)
         self.state.param.watch(self._on_change, list(QUERY_KEYS))
         self.update()
 
@@ -227,18 +232,31 @@ class Dashboard(pn.viewable.Viewer):
         groups = [("Time responses", [f.speed, f.torque]),
                   ("Frequency responses", [f.plant_mag, f.plant_phase, f.closed]),
                   ("Poles", [f.pole_fig])]
-        self.tabs[o] = pn.Tabs(*[(name, pn.Column(*figs, sizing_mode="stretch_width"))
+        self.tabs[o] = pn.Tabs(*[(name, pn.Column(*[x for fig in figs for x in _with_legend(fig)],
+                                                  sizing_mode="stretch_width"))
                                  for name, figs in groups], sizing_mode="stretch_width")
-        self._tab_figures[o] = [figs for _, figs in groups]
-        self.tabs[o].param.watch(lambda e, o=o: self._show_tab(o), "active")
-        self._show_tab(o)
+        self.tabs[o].param.watch(self._on_tab, "active")
         return pn.Column(self.gains[o], self.tabs[o], sizing_mode="stretch_width")
 
-    def _show_tab(self, o):
-        """Figures of closed tabs are invisible, so an update paints only the open ones."""
-        for i, figs in enumerate(self._tab_figures[o]):
-            for f in figs:
-                f.visible = i == self.tabs[o].active
+    def _on_tab(self, event):
+        """Both columns show the same tab; its data is sent now if it changed while hidden."""
+        with pn.io.hold():
+            for tabs in self.tabs.values():
+                tabs.active = event.new
+            self._push()
+
+    def _push(self):
+        """Send the groups that are on screen and not yet sent; time responses always go."""
+        if self._results is None:
+            return
+        for o in OBSERVERS:
+            shown = {"time"}
+            if self.state.view in ("both", o):
+                shown.add(GROUPS[self.tabs[o].active])
+            groups = self._pending[o] & shown
+            if groups:
+                self.figs[o].update(self._results, groups)
+                self._pending[o] -= groups
 
     def controls(self):
         w = self._widgets
@@ -279,8 +297,11 @@ class Dashboard(pn.viewable.Viewer):
             else:
                 self.error = ""
                 self._has_data = True
+                self._results = res
                 for o in OBSERVERS:
-                    self.figs[o].update(res)
+                    self._pending[o] = set(GROUPS)
+                self._push()
+                for o in OBSERVERS:
                     self.gains_source[o].data = _gains_data(_gains_rows(
                         res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o]))
             self._publish_url()
@@ -366,6 +387,13 @@ def _gains_rows(rows, metrics, pi_metrics, verdict) -> list[tuple[str, str, str]
         ("load dip / recovery", f"{m(metrics, 'dip')} / {m(metrics, 'recovery_time')} s",
          f"PI: {m(pi_metrics, 'dip')} / {m(pi_metrics, 'recovery_time')} s"),
         ("verdict", verdict.split(";")[0], verdict.split(";")[-1].strip())]
+
+
+def _with_legend(fig):
+    legend = legend_html(fig)
+    if "<svg" not in legend:       # no named lines (the pole map keeps its Bokeh legend)
+        return [fig]
+    return [pn.pane.HTML(legend, margin=(0, 10, -6, 50)), fig]
 
 
 def _gains_data(rows) -> dict:

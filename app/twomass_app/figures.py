@@ -1,8 +1,10 @@
 """Bokeh figures of one observer column; created once, updated by assigning source data."""
 from __future__ import annotations
 
+import html
 import math
 
+import numpy as np
 from bokeh.models import ColumnDataSource, DataRange1d, HoverTool, Span
 from bokeh.plotting import figure
 
@@ -10,6 +12,8 @@ COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467b
           "ref": "#2ca02c", "M": "#ff7f0e", "L": "#1f77b4", "Ts": "#8c564b", "dhat": "#17becf"}
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 DAMPING = (0.2, 0.5, 0.7)
+#: Data groups, one per tab: time responses, frequency responses, poles.
+GROUPS = ("time", "freq", "poles")
 
 
 def _range():
@@ -25,10 +29,38 @@ def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **
     return f
 
 
+_DASH = {"solid": "", "dashed": "6,4", "dotted": "2,3"}
+
+
 def _line(f, src, x, y, label, color, dash="solid", width=2):
-    r = f.line(x, y, source=src, color=color, line_dash=dash, line_width=width,
-               legend_label=label, name=label)
-    return r
+    return f.line(x, y, source=src, color=color, line_dash=dash, line_width=width, name=label)
+
+
+def legend_html(fig) -> str:
+    """A legend for a figure as HTML (drawn once by the browser, not on every canvas paint).
+
+    Parameters
+    ----------
+    fig : bokeh.plotting.figure
+        Its named line renderers are the entries.
+
+    Returns
+    -------
+    str
+        Inline SVG line samples with their labels.
+    """
+    items = []
+    for r in fig.renderers:
+        g = getattr(r, "glyph", None)
+        if not r.name or g is None or type(g).__name__ != "Line":
+            continue
+        label, color, width = r.name, g.line_color, g.line_width
+        dash = g.line_dash if isinstance(g.line_dash, str) else ",".join(map(str, g.line_dash))
+        items.append(f'<span style="white-space:nowrap;margin-right:12px">'
+                     f'<svg width="26" height="8"><line x1="0" y1="4" x2="26" y2="4" '
+                     f'stroke="{color}" stroke-width="{width}" stroke-dasharray="{_DASH.get(dash, dash)}"/>'
+                     f'</svg> {html.escape(label)}</span>')
+    return f'<div style="font-size:8pt;line-height:1.6">{"".join(items)}</div>'
 
 
 def _hover(f, renderers, xname, xcol):
@@ -37,10 +69,9 @@ def _hover(f, renderers, xname, xcol):
 
 
 def _legend(f):
-    f.legend.click_policy = "hide"
-    f.legend.location = "top_right"
-    f.legend.label_text_font_size = "8pt"
-    f.legend.background_fill_alpha = 0.6
+    """Minor ticks off: fewer visuals to look up and draw on every paint."""
+    for axis in f.axis:
+        axis.minor_tick_line_color = None
 
 
 class ObserverFigures:
@@ -99,6 +130,8 @@ class ObserverFigures:
         rr = self.pole_fig.scatter("x", "y", source=self.pole_real, marker="x", size=10,
                                    line_width=2, color="black", legend_label="real plant",
                                    name="real")
+        self.pole_fig.legend.location = "top_left"
+        self.pole_fig.legend.label_text_font_size = "8pt"
         for z in DAMPING:
             ang = math.pi - math.acos(z)
             for a in (ang, -ang):
@@ -110,7 +143,6 @@ class ObserverFigures:
             ("", "$name"), ("Re", "@x{0.0000}"), ("Im", "@y{0.0000}")]))
         self.pole_fig.xaxis.axis_label = "Re (rad/s); dotted: damping 0.2, 0.5, 0.7"
         _legend(self.pole_fig)
-        self.pole_fig.legend.location = "top_left"
 
         # time responses
         self.speed = _fig(f"{label}: speeds", x_range=ranges["t"], y_range=ranges["speed"])
@@ -132,23 +164,44 @@ class ObserverFigures:
             self.torque.add_layout(s)
         self.torque.xaxis.axis_label = "t (s); red dashed: torque limit"
         _legend(self.torque)
-        for f in (self.speed, self.torque):
-            f.legend.location = "bottom_right"
 
-    def update(self, res) -> None:
-        """Assign new data (call inside ``pn.io.hold()``)."""
+    def update(self, res, groups=GROUPS) -> None:
+        """Assign new data of some groups (call inside ``pn.io.hold()``).
+
+        Parameters
+        ----------
+        res : compute.Results
+            The data.
+        groups : iterable of {"time", "freq", "poles"}
+            What to push: the dashboard pushes hidden tabs' groups only once they are shown.
+        """
         o = self.observer
-        self.time.data = res.time[o]
-        self.freq.data = res.freq[o]
-        self.pole_nom.data = res.poles[o]["nominal"]
-        self.pole_real.data = res.poles[o]["real"]
-        for name, span in self.marks:
-            span.location = res.marks["omega_a" if name == "ω_a" else "omega_r"]
-        lim = res.marks["torque_limit"]
-        for span, sign in zip(self.limits, (1, -1)):
-            span.visible = math.isfinite(lim)
-            if math.isfinite(lim):
-                span.location = sign * lim
+        if "time" in groups:
+            _assign(self.time, res.time[o])
+            lim = res.marks["torque_limit"]
+            for span, sign in zip(self.limits, (1, -1)):
+                span.visible = math.isfinite(lim)
+                if math.isfinite(lim):
+                    span.location = sign * lim
+        if "freq" in groups:
+            _assign(self.freq, res.freq[o])
+            for name, span in self.marks:
+                span.location = res.marks["omega_a" if name == "ω_a" else "omega_r"]
+        if "poles" in groups:
+            self.pole_nom.data = res.poles[o]["nominal"]
+            self.pole_real.data = res.poles[o]["real"]
+
+
+def _assign(source, data: dict) -> None:
+    """Send only the columns that changed (each column is one websocket buffer)."""
+    old = source.data
+    if set(old) != set(data):
+        source.data = data
+        return
+    changed = {k: v for k, v in data.items()
+               if not (len(old[k]) == len(v) and np.array_equal(old[k], v))}
+    if changed:
+        source.data.update(changed)
 
 
 def shared_ranges() -> dict:
