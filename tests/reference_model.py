@@ -2,10 +2,13 @@
 
 Written from the model statement (issue 3 / twomass.simulate docstring), not from the
 kernel: the states are ω_M, ω_L, θ, x_I, z and every nonlinearity is evaluated directly.
+The controller is PI, u = Kp (ω_ref - ω_M) + KI x_I, or, for ``reference_path == "ip"``,
+I-P, u = KI x_I - Kp ω_M (x_I' = ω_ref - ω_M either way).
 Used by the accuracy tests and by benchmarks/bench_sim.py.
 """
 from __future__ import annotations
 
+import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -22,6 +25,15 @@ def controller_data(scenario):
     return 1.0, 0.0, nominal.J_M, scenario.fast_cutoff_ratio * nominal.omega_r, d.Kp, d.KI
 
 
+def controller_output(scenario, Kp, KI, w_M, x_I):
+    """u of the PI or the I-P controller (the integrator state x_I = ∫(ω_ref - ω_M))."""
+    if scenario.reference_path == "ip":
+        return KI * x_I - Kp * w_M                      # reference through the integrator only
+    if scenario.reference_path == "pi":
+        return Kp * (scenario.ref_step - w_M) + KI * x_I
+    raise ValueError(scenario.reference_path)
+
+
 def make_rhs(scenario):
     """Right-hand side f(t, x, T_L) and an output function of the continuous model."""
     real = scenario.real_plant()
@@ -34,7 +46,7 @@ def make_rhs(scenario):
         w_M, w_L, th, x_I, z = x
         dz = th - bl if th > bl else (th + bl if th < -bl else 0.0)
         T_s = K_s * dz
-        u = Kp * (ref - w_M) + KI * x_I
+        u = controller_output(scenario, Kp, KI, w_M, x_I)
         d_hat = z - w_o * J_n * w_M
         T_cmd = a * u + b * d_hat
         T_M = min(max(T_cmd, -lim), lim)
@@ -77,3 +89,44 @@ def max_error(scenario, result, **kw):
     ref = reference(scenario, result.t, **kw)
     return float(max(np.max(np.abs(result.omega_M - ref[0])),
                      np.max(np.abs(result.omega_L - ref[1]))))
+
+
+def sampled_reference(s, t_out, *, update_at_first_sample=True):
+    """Independent sampled-controller simulation (plain Python + solve_ivp)."""
+    real = s.real_plant()
+    J_M, J_L, K_s = real.J_M, real.J_L, real.K_s
+    a, b, J_n, w_o, Kp, KI = controller_data(s)
+    bl, lim, ref, Ts = s.backlash, s.torque_limit, s.ref_step, s.sample_time
+    t_d = s.disturbance_time
+    ez = math.exp(-w_o * Ts)
+
+    def plant(t, x, T_M, T_L):
+        w_M, w_L, th = x
+        dz = th - bl if th > bl else (th + bl if th < -bl else 0.0)
+        T_s = K_s * dz
+        return [(T_M - T_s) / J_M, (T_s - T_L) / J_L, w_M - w_L]
+
+    x = np.zeros(3)
+    x_I = z = 0.0
+    out = np.full((2, len(t_out)), np.nan)
+    n = int(round(s.t_end / Ts))
+    for k in range(n):
+        t0, t1 = k * Ts, min((k + 1) * Ts, s.t_end)
+        e = ref - x[0]
+        T_cmd = a * controller_output(s, Kp, KI, x[0], x_I) + b * (z - w_o * J_n * x[0])
+        T_k = min(max(T_cmd, -lim), lim)
+        if k > 0 or update_at_first_sample:
+            x_I += Ts * e
+            if s.anti_windup:
+                x_I += Ts * (T_k - T_cmd) / (a * Kp)
+            z = ez * z + (1.0 - ez) * (T_k + w_o * J_n * x[0])
+        pieces = [(t0, t_d, 0.0), (t_d, t1, s.disturbance_step)] if t0 < t_d < t1 else \
+            [(t0, t1, s.disturbance_step if t0 >= t_d else 0.0)]
+        for p0, p1, T_L in pieces:
+            sol = solve_ivp(plant, (p0, p1), x, method="DOP853", rtol=1e-12, atol=1e-13,
+                            args=(T_k, T_L), dense_output=True)
+            m = (t_out >= p0) & (t_out <= p1)
+            if m.any():
+                out[:, m] = sol.sol(t_out[m])[:2]
+            x = sol.y[:, -1]
+    return out

@@ -161,6 +161,11 @@ NON_DEFAULT = {
     "slow_r": ("--slow-r", "2", 2.0),
     "anti_windup": ("--anti-windup", None, True),
     "sample_time": ("--sample-time", "0.01", 0.01),
+    "fast_H": ("--fast-H", "2.2360679774997896", 2.2360679774997896),
+    "gamma1": ("--gamma1", "3", 3.0),
+    "gamma2": ("--gamma2", "2.5", 2.5),
+    "gamma3": ("--gamma3", "2.25", 2.25),
+    "reference_path": ("--reference-path", "ip", "ip"),
 }
 
 
@@ -234,6 +239,12 @@ BAD = [
     ["--n-points", "5"],
     ["--n-points", "ten"],
     ["--anti-windup", "yes"],              # store_true takes no value
+    ["--fast-H", "1"],                     # H must be > 1 (bounds [1.01, 10])
+    ["--fast-H", "nan"],
+    ["--gamma1", "20"],
+    ["--gamma2", "1"],
+    ["--gamma1", "10", "--gamma2", "1.05", "--gamma3", "1.05"],   # q > 1: no fast design
+    ["--reference-path", "pid"],
     ["--bogus", "1"],
 ]
 
@@ -255,7 +266,11 @@ FIELD_IN_MESSAGE = [(["--inertia-ratio", "100"], "inertia_ratio"),
                     (["--sample-time", "1e-9"], "sample_time"),
                     (["--observer", "medium"], "observer"),
                     (["--torque-limit", "nan"], "torque-limit"),
-                    (["--err-JL", "inf"], "err-JL")]
+                    (["--err-JL", "inf"], "err-JL"),
+                    (["--fast-H", "1"], "fast_H"),
+                    (["--gamma3", "11"], "gamma3"),
+                    (["--gamma1", "10", "--gamma2", "1.05", "--gamma3", "1.05"], "gamma1"),
+                    (["--reference-path", "pid"], "reference-path")]
 
 
 @pytest.mark.parametrize("args,name", FIELD_IN_MESSAGE)

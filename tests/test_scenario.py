@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import twomass
-from twomass.scenario import BOUNDS, MAX_SAMPLES, OBSERVERS, Scenario
+from twomass.scenario import BOUNDS, CHOICES, MAX_SAMPLES, OBSERVERS, OPTIONAL, Scenario
 
 FIELDS = [f.name for f in dataclasses.fields(Scenario)]
 
@@ -34,10 +34,16 @@ def test_defaults_are_the_paper_conditions():
     assert s.slow_r is None
     assert s.anti_windup is False
     assert s.sample_time == 0.0
+    # design variants: Manabe's indices, H from them, the plain PI reference path
+    assert (s.gamma1, s.gamma2, s.gamma3) == (2.5, 2.0, 2.0)
+    assert s.fast_H is None
+    assert s.reference_path == "pi"
 
 
 def test_bounds_cover_every_numeric_field():
-    numeric = set(FIELDS) - {"observer", "anti_windup"}
+    numeric = set(FIELDS) - set(CHOICES) - {"anti_windup"}
+    assert set(CHOICES) == {"observer", "reference_path"}
+    assert set(OPTIONAL) == {"slow_r", "fast_H"}
     assert set(BOUNDS) == numeric
     assert OBSERVERS == ("fast", "slow", "pi")
 
@@ -101,8 +107,8 @@ def test_non_finite_strings_bools_rejected(name, bad):
     if name == "torque_limit" and bad == math.inf:
         assert Scenario(torque_limit=bad).torque_limit == math.inf
         return
-    if name == "slow_r" and bad is None:
-        assert Scenario(slow_r=None).slow_r is None        # None = the default p = 1 + R0
+    if name in OPTIONAL and bad is None:
+        assert getattr(Scenario(**{name: None}), name) is None   # None = the design default
         return
     kw = _base_for(name)
     with pytest.raises(ValueError, match=name):
@@ -216,11 +222,16 @@ def scenarios(draw):
     kw["sample_time"] = draw(st.one_of(
         st.just(0.0), st.floats(t_end / MAX_SAMPLES * (1 + 1e-9), min(1.0, t_end))))
     kw["slow_r"] = draw(st.one_of(st.none(), st.floats(*BOUNDS["slow_r"], allow_nan=False)))
+    kw["fast_H"] = draw(st.one_of(st.none(), st.floats(*BOUNDS["fast_H"], allow_nan=False)))
+    if draw(st.booleans()):
+        for name in ("gamma1", "gamma2", "gamma3"):
+            kw[name] = fl(name)
+    kw["reference_path"] = draw(st.sampled_from(CHOICES["reference_path"]))
     try:
         return Scenario(**kw)
     except ValueError as exc:
-        # only slow_r may fail for in-range values (no design for that r)
-        assert "slow_r" in str(exc), exc
+        # only slow_r and the indices may fail for in-range values (no design for them)
+        assert "admit" in str(exc) and ("slow_r" in str(exc) or "gamma" in str(exc)), exc
         assume(False)
 
 
@@ -246,7 +257,9 @@ def test_to_dict_of_defaults():
                  "err_JM": 0.1, "err_JL": 0.2, "err_Ks": -0.1, "backlash": 0.01,
                  "torque_limit": 1.2, "ref_step": 1.0, "disturbance_step": 0.5,
                  "disturbance_time": 25.0, "t_end": 50.0, "fast_cutoff_ratio": 20.0,
-                 "slow_r": None, "anti_windup": False, "sample_time": 0.0}
+                 "slow_r": None, "anti_windup": False, "sample_time": 0.0,
+                 "fast_H": None, "gamma1": 2.5, "gamma2": 2.0, "gamma3": 2.0,
+                 "reference_path": "pi"}
     d_inf = Scenario(torque_limit=math.inf).to_dict()
     assert d_inf["torque_limit"] is None
     json.dumps(d_inf, allow_nan=False)

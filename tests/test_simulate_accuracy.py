@@ -4,7 +4,8 @@
   right-hand side, integrated by scipy's solve_ivp (DOP853, rtol 1e-13, atol 1e-14,
   split at the load step; LSODA/Radau for the stiff cases);
 * python-control step responses of the real linear closed loop (no backlash, no limit);
-* a plain-Python sampled controller (below) for ``sample_time > 0``.
+* a plain-Python sampled controller (reference_model.sampled_reference) for
+  ``sample_time > 0``.
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ from scipy.integrate import solve_ivp
 import twomass
 from twomass import Scenario, simulate
 
-from reference_model import controller_data, make_rhs, max_error, reference
+from reference_model import make_rhs, max_error, reference
+from reference_model import sampled_reference as _sampled_reference
 
 STIFF = dict(method="LSODA", rtol=1e-12, atol=1e-13)
 
@@ -344,47 +346,6 @@ def test_linear_case_off_grid_load_step_and_other_signals():
 
 
 # ------------------------------------------------------------ (e) sampled controller
-def _sampled_reference(s, t_out, *, update_at_first_sample=True):
-    """Independent sampled-controller simulation (plain Python + solve_ivp)."""
-    real = s.real_plant()
-    J_M, J_L, K_s = real.J_M, real.J_L, real.K_s
-    a, b, J_n, w_o, Kp, KI = controller_data(s)
-    bl, lim, ref, Ts = s.backlash, s.torque_limit, s.ref_step, s.sample_time
-    t_d = s.disturbance_time
-    ez = math.exp(-w_o * Ts)
-
-    def plant(t, x, T_M, T_L):
-        w_M, w_L, th = x
-        dz = th - bl if th > bl else (th + bl if th < -bl else 0.0)
-        T_s = K_s * dz
-        return [(T_M - T_s) / J_M, (T_s - T_L) / J_L, w_M - w_L]
-
-    x = np.zeros(3)
-    x_I = z = 0.0
-    out = np.full((2, len(t_out)), np.nan)
-    n = int(round(s.t_end / Ts))
-    for k in range(n):
-        t0, t1 = k * Ts, min((k + 1) * Ts, s.t_end)
-        e = ref - x[0]
-        T_cmd = a * (Kp * e + KI * x_I) + b * (z - w_o * J_n * x[0])
-        T_k = min(max(T_cmd, -lim), lim)
-        if k > 0 or update_at_first_sample:
-            x_I += Ts * e
-            if s.anti_windup:
-                x_I += Ts * (T_k - T_cmd) / (a * Kp)
-            z = ez * z + (1.0 - ez) * (T_k + w_o * J_n * x[0])
-        pieces = [(t0, t_d, 0.0), (t_d, t1, s.disturbance_step)] if t0 < t_d < t1 else \
-            [(t0, t1, s.disturbance_step if t0 >= t_d else 0.0)]
-        for p0, p1, T_L in pieces:
-            sol = solve_ivp(plant, (p0, p1), x, method="DOP853", rtol=1e-12, atol=1e-13,
-                            args=(T_k, T_L), dense_output=True)
-            m = (t_out >= p0) & (t_out <= p1)
-            if m.any():
-                out[:, m] = sol.sol(t_out[m])[:2]
-            x = sol.y[:, -1]
-    return out
-
-
 def _max_diff(ref, r):
     return max(np.max(np.abs(ref[0] - r.omega_M)), np.max(np.abs(ref[1] - r.omega_L)))
 

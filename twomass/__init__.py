@@ -22,3 +22,9 @@ from .scenario import Scenario  # noqa: E402
 from .simulate import SimResult, compute_metrics, simulate, simulate_batch, warmup  # noqa: E402
 
 __all__ += ["Scenario", "SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup"]
+
+from . import sampled  # noqa: E402
+from .robustness import RobustnessMap, robustness_map  # noqa: E402
+from .sampled import SampledLoop, sampled_loop  # noqa: E402
+
+__all__ += ["robustness_map", "RobustnessMap", "sampled_loop", "SampledLoop", "sampled"]

@@ -23,10 +23,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# parameter vector layout
+# parameter vector layout (P_SPW: set-point weight β of the proportional term, 1 = PI, 0 = I-P)
 P_JM, P_JL, P_KS, P_KP, P_KI, P_A, P_B, P_JN, P_WO, P_BL, P_LIM, P_AW, P_TS, P_REF, P_DIST, \
-    P_TD, P_TEND, P_NSTEP = range(18)
-N_PARAMS = 18
+    P_TD, P_TEND, P_NSTEP, P_SPW = range(19)
+N_PARAMS = 19
 N_LEVELS = 60          # levels of the binary step table
 N_METRICS = 8
 N_REC = 8              # recorded channels: ω_M, ω_L, T_M, T_s, d̂, T_L, θ, T_cmd
@@ -68,8 +68,8 @@ def _build(p, dz, sat, held, T_hold, ref, T_L, A4, kA, W):
         W[C + i] = 0.0
         for j in range(5):
             A4[kA, i, j] = 0.0
-    # T_cmd = g.x + g0 with g = [-a Kp - b wo Jn, 0, 0, a KI, b], g0 = a Kp ref
-    g0 = a * Kp * ref
+    # T_cmd = g.x + g0 with g = [-a Kp - b wo Jn, 0, 0, a KI, b], g0 = a Kp β ref
+    g0 = a * Kp * (p[P_SPW] * ref)
     dzon = 1.0 if dz != 0 else 0.0
     # shaft torque T_s = Ks (theta - dz bl) when engaged (Fig. 13: backlash)
     A4[kA, 0, 2] = -Ks * dzon / JM
@@ -206,8 +206,8 @@ def _flow(W, src, dst, k, A4, delta, h, J, Phi4, Gam4):
 
 @njit(**_cache)
 def _tcmd(p, W, xo, ref):
-    """Commanded torque a u + b d̂ at the state W[xo:xo+5]."""
-    return (p[P_A] * (p[P_KP] * (ref - W[xo]) + p[P_KI] * W[xo + 3])
+    """Commanded torque a u + b d̂ at the state W[xo:xo+5], u = Kp (β ref - ω_M) + KI x_I."""
+    return (p[P_A] * (p[P_KP] * (p[P_SPW] * ref - W[xo]) + p[P_KI] * W[xo + 3])
             + p[P_B] * (W[xo + 4] - p[P_WO] * p[P_JN] * W[xo]))
 
 

@@ -19,7 +19,8 @@ def _poles(p) -> list:
 
 
 def design_report(inertia_ratio: float, J_total: float = 1.0, K_s: float = 1.0,
-                  slow_r: float | None = None) -> dict:
+                  slow_r: float | None = None, *, fast_H: float | None = None,
+                  indices=None) -> dict:
     """The JSON-ready design of both observers for one plant.
 
     Parameters
@@ -28,6 +29,10 @@ def design_report(inertia_ratio: float, J_total: float = 1.0, K_s: float = 1.0,
         Nominal plant (see :meth:`TwoMassPlant.normalized`).
     slow_r : float, optional
         Slow observer's r (default p).
+    fast_H : float, optional
+        Fixed resonance ratio of the fast design (default: from the indices).
+    indices : sequence of 3 floats, optional
+        Target (γ_1, γ_2, γ_3) of both designs (default Manabe's 2.5, 2, 2).
 
     Returns
     -------
@@ -39,7 +44,8 @@ def design_report(inertia_ratio: float, J_total: float = 1.0, K_s: float = 1.0,
     from .plant import TwoMassPlant
 
     plant = TwoMassPlant.normalized(inertia_ratio, J_total, K_s)
-    fast, slow = design_fast(plant), design_slow(plant, r=slow_r)
+    fast = design_fast(plant, indices=indices, H=fast_H)
+    slow = design_slow(plant, r=slow_r, indices=indices)
     return {
         "plant": {"J_M": plant.J_M, "J_L": plant.J_L, "K_s": plant.K_s,
                   "inertia_ratio": plant.inertia_ratio, "omega_a": plant.omega_a,
@@ -87,6 +93,11 @@ def _build_parser() -> argparse.ArgumentParser:
     d.add_argument("--J-total", type=_finite_float, default=1.0, help="J_M + J_L")
     d.add_argument("--K-s", type=_finite_float, default=1.0, help="shaft stiffness")
     d.add_argument("--slow-r", type=_finite_float, default=None, help="slow observer r (default p)")
+    d.add_argument("--fast-H", type=_finite_float, default=None,
+                   help="fixed resonance ratio H of the fast design (default: from the indices)")
+    for i, g in enumerate((2.5, 2.0, 2.0), start=1):
+        d.add_argument(f"--gamma{i}", type=_finite_float, default=g,
+                       help=f"target stability index γ_{i} (default {g:g})")
     d.add_argument("--json", action="store_true", help="print JSON")
     w = sub.add_parser("warmup", help="compile the simulation kernels into numba's cache")
     w.set_defaults(run=lambda args: print(f"kernels ready in {__import__('twomass').warmup():.1f} s"))
@@ -116,7 +127,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "design":
-            report = design_report(args.inertia_ratio, args.J_total, args.K_s, args.slow_r)
+            report = design_report(args.inertia_ratio, args.J_total, args.K_s, args.slow_r,
+                                   fast_H=args.fast_H,
+                                   indices=(args.gamma1, args.gamma2, args.gamma3))
             try:
                 json.dumps(report, allow_nan=False)
             except ValueError:

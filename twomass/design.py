@@ -18,6 +18,14 @@ symmetry a_3 = a_1 give, for any targets (γ_1, γ_2, γ_3),
 which for Manabe's (2.5, 2, 2) is eqs. (20)-(23): q = 5/16, τ = 5√2/2,
 Kp = 10√2/11, KI = 4/11. Real units: eqs. (24)-(26).
 
+Fixed resonance ratio (derived here): γ_1 and γ_2 alone fix y and x (and τ),
+independently of q, so a given H (q = 1/H^2, eqs. 11, 12) leaves
+
+    Kp = x / (1-q),  KI = y / (1-q),  γ_3 = x^2 / (q (1+y)) = (1+y) / (γ_2 q)
+
+e.g. Yuki's H = √5 with Manabe's γ_1, γ_2: γ_3 = (5/4) / (2/5) = 3.125, against
+Hori's optimum H = 0.8√5 (γ_3 = 2).
+
 Slow observer, normalized with ω_a = 1 and J_M0 + J_L = 1 (so J_M0 = 1/p)
 --------------------------------------------------------------------------
 Eq. (30), corrected (the a_2 term reads "r ω" in print; it is r ω_o)::
@@ -60,7 +68,7 @@ from typing import Sequence
 import numpy as np
 
 from . import cdm
-from ._validate import check_positive
+from ._validate import check_finite, check_positive
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
@@ -161,7 +169,7 @@ class FastDesign(_Design):
     Kp_n, KI_n, tau_n : float
         Normalized values (eqs. 21-23).
     indices : tuple
-        Target (γ_1, γ_2, γ_3).
+        Target (γ_1, γ_2, γ_3); γ_3 is not imposed when H was given.
     gamma : tuple
         Achieved (γ_1, γ_2, γ_3) of eq. (15).
     poles : numpy.ndarray
@@ -269,15 +277,24 @@ class PIDesign(_Design):
         return DisturbanceObserver(1.0, 0.0, self.plant.J_M, math.inf)
 
 
-def _fast_normalized_closed(g):
-    tau = g[0] * math.sqrt(g[1])
-    y = 1.0 / (g[0] * g[1] - 1.0)
-    q = g[0] * y / g[2]
-    return q, tau * y / (1.0 - q), y / (1.0 - q)
+def _fast_normalized_closed(g, q=None):
+    """q, Kp_n, KI_n of eq. (15) for targets g; a given q fixes γ_3 instead of g[2]."""
+    tau = g[0] * math.sqrt(g[1])                        # eq. (21), generalized
+    y = 1.0 / (g[0] * g[1] - 1.0)                       # derived: γ_1 γ_2 = (1+y)/y
+    if q is None:
+        q = g[0] * y / g[2]                             # derived: γ_3 = x^2/(q(1+y)), x = τ y
+    return q, tau * y / (1.0 - q), y / (1.0 - q)        # eqs. (22), (23), generalized
+
+
+def _check_H(H) -> float:
+    H = check_finite("H", H)
+    if not H > 1.0:
+        raise ValueError(f"H must be > 1 (q = 1/H^2 < 1, eq. 12), got {H!r}")
+    return H
 
 
 def design_fast(plant: TwoMassPlant, *, indices: Sequence[float] | None = None,
-                method: str = "closed") -> FastDesign:
+                H: float | None = None, method: str = "closed") -> FastDesign:
     """Resonance ratio control design (eqs. 9, 15-26).
 
     Parameters
@@ -285,10 +302,15 @@ def design_fast(plant: TwoMassPlant, *, indices: Sequence[float] | None = None,
     plant : TwoMassPlant
         Nominal plant.
     indices : sequence of 3 floats, optional
-        Target (γ_1, γ_2, γ_3); Manabe's (2.5, 2, 2) by default.
+        Target (γ_1, γ_2, γ_3); Manabe's (2.5, 2, 2) by default. With ``H``
+        given, γ_3 is ignored (it follows from q, see ``gamma``).
+    H : float, optional
+        Fixed resonance ratio (> 1, finite), e.g. Yuki's √5; q = 1/H^2
+        (eqs. 11, 12) and the PI gains meet γ_1 and γ_2 only. Default: H from
+        the indices (Hori's 0.8√5 for Manabe's).
     method : {"closed", "numeric"}, optional
         Closed form (valid for any indices, see module docstring) or a
-        numerical solution of eqs. (17)-(19).
+        numerical solution of eqs. (17)-(19) (of (17), (18) with ``H``).
 
     Returns
     -------
@@ -298,22 +320,29 @@ def design_fast(plant: TwoMassPlant, *, indices: Sequence[float] | None = None,
     Raises
     ------
     ValueError
-        If the indices admit no design with 0 < q < 1.
+        If the indices admit no design with 0 < q < 1, or ``H`` is not > 1.
     """
     g = _indices(indices, 3)
+    if H is not None:
+        H = _check_H(H)
+    q_fixed = None if H is None else 1.0 / H ** 2      # eq. (12)
     if method == "closed":
         if g[0] * g[1] <= 1.0:
             raise ValueError(f"indices {g} admit no fast design (need γ1 γ2 > 1)")
-        q, Kp_n, KI_n = _fast_normalized_closed(g)
+        q, Kp_n, KI_n = _fast_normalized_closed(g, q_fixed)
     elif method == "numeric":
-        q, Kp_n, KI_n = cdm.solve_indices(lambda x: fast_polynomial(*x), [0.5, 1.0, 0.5], g)
+        if q_fixed is None:
+            q, Kp_n, KI_n = cdm.solve_indices(lambda x: fast_polynomial(*x), [0.5, 1.0, 0.5], g)
+        else:                                           # γ_1, γ_2 only (two unknowns)
+            Kp_n, KI_n = cdm.solve_indices(lambda x: fast_polynomial(q_fixed, *x), [1.0, 0.5], g)
+            q = q_fixed
     else:
         raise ValueError(f"method must be 'closed' or 'numeric', got {method!r}")
     if not 0.0 < q < 1.0:
         raise ValueError(f"indices {g} give q = {q:.4g}; a fast design needs 0 < q < 1")
     poly = fast_polynomial(q, Kp_n, KI_n)
     R = 1.0 / q - 1.0                                   # eq. (13)
-    H = 1.0 / math.sqrt(q)                              # eq. (11)
+    H = 1.0 / math.sqrt(q) if H is None else H          # eq. (11)
     K = (H * H - 1.0) / plant.inertia_ratio             # eq. (9)
     wa, JL = plant.omega_a, plant.J_L
     return FastDesign(

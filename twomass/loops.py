@@ -7,13 +7,16 @@ One loop builder serves every observer. With the real plant written as
     N_MM = J_L s^2 + K_s,   D_p = s (J_M J_L s^2 + K_s (J_M + J_L))
 
 the observer as ``T_M = (num_u u - num_w ω_M) / F``
-(:meth:`DisturbanceObserver.polynomials`) and the PI controller as
-``u = (Kp s + KI)/s · (ω_ref - ω_M)``, elimination gives::
+(:meth:`DisturbanceObserver.polynomials`) and the PI controller with the
+set-point weight β of its proportional term as
+``u = (β Kp s + KI)/s · ω_ref - (Kp s + KI)/s · ω_M`` (β = 1: PI,
+u = Kp (ω_ref - ω_M) + KI ∫(ω_ref - ω_M); β = 0: I-P, CDM's pre-filter,
+u = KI ∫(ω_ref - ω_M) - Kp ω_M), elimination gives::
 
     Q   = D_p F + num_w N_MM                 plant seen by the PI: num_u N_MM / Q  (eq. 28)
     Φ   = Q s + num_u N_MM (Kp s + KI)       characteristic polynomial (eqs. 15, 30)
-    ω_ref -> ω_M :  num_u N_MM (Kp s + KI) / Φ
-    ω_ref -> ω_L :  K_s num_u (Kp s + KI) / Φ
+    ω_ref -> ω_M :  num_u N_MM (β Kp s + KI) / Φ
+    ω_ref -> ω_L :  K_s num_u (β Kp s + KI) / Φ
     T_L   -> ω_M : -K_s F s / Φ
     T_L   -> ω_L : -[F s (J_M s^2 + K_s) + num_w s^2 + num_u s (Kp s + KI)] / Φ
 
@@ -32,11 +35,36 @@ from . import cdm
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
-__all__ = ["ClosedLoop", "Margins", "closed_loop", "design_observer", "LOOP_NAMES"]
+__all__ = ["ClosedLoop", "Margins", "closed_loop", "design_observer", "LOOP_NAMES",
+           "REFERENCE_PATHS", "SETPOINT_WEIGHT", "setpoint_weight"]
 
 #: Transfer functions every :class:`ClosedLoop` provides.
 LOOP_NAMES = ("ref_to_omega_M", "ref_to_omega_L", "load_to_omega_M", "load_to_omega_L",
               "plant_observed", "plant_bare", "open_loop")
+
+#: Reference path -> set-point weight β of the proportional term (derived: 1 = PI, 0 = I-P).
+SETPOINT_WEIGHT = {"pi": 1.0, "ip": 0.0}
+
+#: How the speed reference may enter the controller.
+REFERENCE_PATHS = tuple(SETPOINT_WEIGHT)
+
+
+def setpoint_weight(reference_path: str) -> float:
+    """The set-point weight β of a reference path.
+
+    Parameters
+    ----------
+    reference_path : {"pi", "ip"}
+        "pi": u = Kp (ω_ref - ω_M) + KI ∫e; "ip": u = KI ∫e - Kp ω_M.
+
+    Returns
+    -------
+    float
+        β in u = Kp (β ω_ref - ω_M) + KI ∫(ω_ref - ω_M).
+    """
+    if not isinstance(reference_path, str) or reference_path not in SETPOINT_WEIGHT:
+        raise ValueError(f"reference_path must be one of {REFERENCE_PATHS}, got {reference_path!r}")
+    return SETPOINT_WEIGHT[reference_path]
 
 
 def _add(*polys) -> np.ndarray:
@@ -119,6 +147,9 @@ class ClosedLoop:
         PI gains (plant units).
     observer : DisturbanceObserver
         The observer as designed on the nominal plant.
+    reference_path : {"pi", "ip"}, optional
+        "pi" (default): u = Kp (ω_ref - ω_M) + KI ∫(ω_ref - ω_M); "ip" (I-P):
+        u = KI ∫(ω_ref - ω_M) - Kp ω_M. Changes only the ``ref_to_*`` numerators.
 
     Attributes
     ----------
@@ -133,6 +164,7 @@ class ClosedLoop:
     Kp: float
     KI: float
     observer: DisturbanceObserver
+    reference_path: str = "pi"
     polynomials: dict = field(init=False, repr=False, compare=False)
     characteristic_polynomial: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -141,12 +173,14 @@ class ClosedLoop:
         num_u, num_w, F = self.observer.polynomials()
         N_MM, D_p = P.motor_polynomials()
         Nc, s = np.array([self.Kp, self.KI]), np.array([1.0, 0.0])
+        beta = setpoint_weight(self.reference_path)
+        Nr = np.array([beta * self.Kp, self.KI])                 # derived: β Kp s + KI (ω_ref)
         Q = _add(_mul(D_p, F), _mul(num_w, N_MM))                # eq. (28) denominator
         Phi = _trim(_add(_mul(Q, s), _mul(num_u, N_MM, Nc)))    # eqs. (15), (30)
         load_motor = _add(_mul([P.J_M, 0.0, P.K_s], F, s), _mul(num_w, s, s), _mul(num_u, s, Nc))
         polys = {
-            "ref_to_omega_M": (_mul(num_u, N_MM, Nc), Phi),
-            "ref_to_omega_L": (P.K_s * _mul(num_u, Nc), Phi),
+            "ref_to_omega_M": (_mul(num_u, N_MM, Nr), Phi),
+            "ref_to_omega_L": (P.K_s * _mul(num_u, Nr), Phi),
             "load_to_omega_M": (-P.K_s * _mul(F, s), Phi),
             "load_to_omega_L": (-load_motor, Phi),
             "plant_observed": (_mul(num_u, N_MM), _trim(Q)),
@@ -290,7 +324,7 @@ def design_observer(design, fast_cutoff_ratio: float = 20.0) -> DisturbanceObser
 
 
 def closed_loop(design, plant: TwoMassPlant | None = None, *,
-                fast_cutoff_ratio: float = 20.0) -> ClosedLoop:
+                fast_cutoff_ratio: float = 20.0, reference_path: str = "pi") -> ClosedLoop:
     """Apply a nominal design to a real plant.
 
     Parameters
@@ -303,10 +337,12 @@ def closed_loop(design, plant: TwoMassPlant | None = None, *,
         The fast observer's cut-off is ``fast_cutoff_ratio * omega_r`` of the
         nominal plant (eq. 3); ``inf`` gives the ideal observer (eq. 15).
         Ignored for the other designs.
+    reference_path : {"pi", "ip"}, optional
+        How the reference enters the controller (see :class:`ClosedLoop`).
 
     Returns
     -------
     ClosedLoop
     """
     return ClosedLoop(design.plant if plant is None else plant, design.Kp, design.KI,
-                      design_observer(design, fast_cutoff_ratio))
+                      design_observer(design, fast_cutoff_ratio), reference_path)

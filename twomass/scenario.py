@@ -14,11 +14,18 @@ from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 from ._validate import check_range
+from .loops import REFERENCE_PATHS
 
-__all__ = ["Scenario", "BOUNDS", "OBSERVERS"]
+__all__ = ["Scenario", "BOUNDS", "OBSERVERS", "REFERENCE_PATHS", "CHOICES", "OPTIONAL"]
 
 #: Observer choices: fast (resonance ratio control), slow, plain PI baseline.
 OBSERVERS = ("fast", "slow", "pi")
+
+#: The string fields and their choices.
+CHOICES: dict[str, tuple[str, ...]] = {"observer": OBSERVERS, "reference_path": REFERENCE_PATHS}
+
+#: Numeric fields that may also be None (their design default).
+OPTIONAL = ("slow_r", "fast_H")
 
 #: Closed bounds of every numeric field (``torque_limit`` also takes ``inf``).
 BOUNDS: dict[str, tuple[float, float]] = {
@@ -37,6 +44,10 @@ BOUNDS: dict[str, tuple[float, float]] = {
     "fast_cutoff_ratio": (2.0, 200.0),
     "slow_r": (0.01, 100.0),
     "sample_time": (0.0, 1.0),
+    "fast_H": (1.01, 10.0),
+    "gamma1": (1.05, 10.0),
+    "gamma2": (1.05, 10.0),
+    "gamma3": (1.05, 10.0),
 }
 
 #: Most controller samples one run may take (t_end / sample_time).
@@ -81,11 +92,25 @@ class Scenario:
     sample_time : float
         Controller period (s), 0 for continuous; at most t_end and
         t_end / sample_time <= 200 000.
+    fast_H : float or None
+        Fixed resonance ratio H of the fast design, in [1.01, 10] (Yuki's
+        √5); the PI gains then meet gamma1, gamma2 only and gamma3 does not
+        enter the fast design. None: H from the indices (0.8√5 for Manabe's).
+    gamma1, gamma2, gamma3 : float
+        Target stability indices γ_1, γ_2, γ_3 of the fast and slow designs
+        (γ_1 also of the plain PI, whose τ is the fast design's γ_1 √γ_2 / ω_a),
+        each in [1.05, 10]; Manabe's (2.5, 2, 2) by default. The combination
+        must admit both designs.
+    reference_path : {"pi", "ip"}
+        How the speed reference enters the controller: "pi",
+        u = Kp (ω_ref - ω_M) + KI ∫(ω_ref - ω_M); "ip" (I-P, CDM's pre-filter),
+        u = KI ∫(ω_ref - ω_M) - Kp ω_M. The closed-loop poles are the same.
 
     Raises
     ------
     ValueError
-        Naming the field and its range.
+        Naming the field and its range, or the fields whose combination
+        admits no design.
     """
 
     inertia_ratio: float = 1.0
@@ -105,15 +130,22 @@ class Scenario:
     slow_r: float | None = None
     anti_windup: bool = False
     sample_time: float = 0.0
+    fast_H: float | None = None
+    gamma1: float = 2.5
+    gamma2: float = 2.0
+    gamma3: float = 2.0
+    reference_path: str = "pi"
 
     def __post_init__(self):
-        if self.observer not in OBSERVERS:
-            raise ValueError(f"observer must be one of {OBSERVERS}, got {self.observer!r}")
+        for name, choices in CHOICES.items():
+            value = getattr(self, name)
+            if not isinstance(value, str) or value not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {value!r}")
         if not isinstance(self.anti_windup, bool):
             raise ValueError(f"anti_windup must be True or False, got {self.anti_windup!r}")
         for name, (lo, hi) in BOUNDS.items():
             value = getattr(self, name)
-            if name == "slow_r" and value is None:
+            if name in OPTIONAL and value is None:
                 continue
             value = check_range(name, value, lo, hi, allow_inf=(name == "torque_limit"))
             object.__setattr__(self, name, value)
@@ -124,11 +156,12 @@ class Scenario:
                                      or self.t_end / self.sample_time > MAX_SAMPLES):
             raise ValueError(f"sample_time must be 0 or in [t_end/{MAX_SAMPLES}, t_end] = "
                              f"[{self.t_end / MAX_SAMPLES:g}, {self.t_end:g}], got {self.sample_time!r}")
-        if self.slow_r is not None:
-            try:
-                _designs(self.inertia_ratio, self.J_total, self.K_s, self.slow_r)
-            except ValueError as exc:
-                raise ValueError(f"slow_r = {self.slow_r:g} admits no slow design: {exc}") from None
+        _designs(*self._design_key())       # raises naming the fields that admit no design
+
+    def _design_key(self) -> tuple:
+        """Every field the nominal designs depend on (the key of the design cache)."""
+        return (self.inertia_ratio, self.J_total, self.K_s, self.slow_r,
+                (self.gamma1, self.gamma2, self.gamma3), self.fast_H)
 
     # -- derived objects -------------------------------------------------
     def nominal_plant(self):
@@ -138,7 +171,7 @@ class Scenario:
         -------
         TwoMassPlant
         """
-        return _designs(self.inertia_ratio, self.J_total, self.K_s, self.slow_r)[0]
+        return _designs(*self._design_key())[0]
 
     def real_plant(self):
         """The real plant: nominal × (1 + error).
@@ -164,7 +197,7 @@ class Scenario:
         observer = self.observer if observer is None else observer
         if observer not in OBSERVERS:
             raise ValueError(f"observer must be one of {OBSERVERS}, got {observer!r}")
-        _, fast, slow, pi = _designs(self.inertia_ratio, self.J_total, self.K_s, self.slow_r)
+        _, fast, slow, pi = _designs(*self._design_key())
         return {"fast": fast, "slow": slow, "pi": pi}[observer]
 
     def loop(self, observer: str | None = None, *, real: bool = True):
@@ -184,7 +217,8 @@ class Scenario:
         from .loops import closed_loop
 
         plant = self.real_plant() if real else self.nominal_plant()
-        return closed_loop(self.design(observer), plant, fast_cutoff_ratio=self.fast_cutoff_ratio)
+        return closed_loop(self.design(observer), plant, fast_cutoff_ratio=self.fast_cutoff_ratio,
+                           reference_path=self.reference_path)
 
     def replace(self, **changes) -> "Scenario":
         """A copy with some fields changed (validated).
@@ -238,10 +272,31 @@ class Scenario:
         return cls(**data)
 
 
+_MANABE = (2.5, 2.0, 2.0)
+
+
 @functools.lru_cache(maxsize=4096)
-def _designs(inertia_ratio, J_total, K_s, slow_r):
+def _designs(inertia_ratio, J_total, K_s, slow_r, indices=_MANABE, fast_H=None):
+    """(nominal plant, fast, slow, PI design); a ValueError names the fields that admit none."""
     from .design import design_fast, design_pi, design_slow
     from .plant import TwoMassPlant
 
     plant = TwoMassPlant.normalized(inertia_ratio, J_total, K_s)
-    return plant, design_fast(plant), design_slow(plant, r=slow_r), design_pi(plant)
+    g = "gamma1 = {:g}, gamma2 = {:g}, gamma3 = {:g}".format(*indices)
+    try:
+        fast = design_fast(plant, indices=indices, H=fast_H)
+    except ValueError as exc:
+        names = g if fast_H is None else f"fast_H = {fast_H:g} with " + g.rsplit(",", 1)[0]
+        raise ValueError(f"{names} admit no fast design: {exc}") from None
+    try:
+        slow = design_slow(plant, r=slow_r, indices=indices)
+    except ValueError as exc:
+        if tuple(indices) == _MANABE and slow_r is not None:
+            names = f"slow_r = {slow_r:g} admits"
+        else:
+            names = g + ("" if slow_r is None else f" with slow_r = {slow_r:g}") + " admit"
+        raise ValueError(f"{names} no slow design: {exc}") from None
+    # the PI baseline at the fast design's speed: τ = γ_1 √γ_2 / ω_a (eqs. 21, 24)
+    pi = design_pi(plant, tau=indices[0] * math.sqrt(indices[1]) / plant.omega_a,
+                   indices=indices[:1])
+    return plant, fast, slow, pi

@@ -61,19 +61,20 @@ def add_simulate_parser(sub, finite_float) -> None:
     -------
     None
     """
-    from .scenario import OBSERVERS, Scenario
+    from .scenario import CHOICES, OPTIONAL, Scenario
 
     p = sub.add_parser("simulate", help="run one nonlinear simulation")
     for f in fields(Scenario):
         flag = "--" + f.name.replace("_", "-")
-        if f.name == "observer":
-            p.add_argument(flag, choices=OBSERVERS, default=f.default)
+        if f.name in CHOICES:
+            p.add_argument(flag, choices=CHOICES[f.name], default=f.default)
         elif f.name == "anti_windup":
             p.add_argument(flag, action="store_true", help="back-calculation anti-windup")
         elif f.name == "torque_limit":
             p.add_argument(flag, type=_limit, default=f.default, help="limit, or 'off'")
         else:
-            p.add_argument(flag, type=finite_float, default=f.default)
+            p.add_argument(flag, type=finite_float, default=f.default,
+                           help="default: from the design" if f.name in OPTIONAL else None)
     p.add_argument("--n-points", type=int, default=2001, help="output samples")
     p.add_argument("--csv", metavar="FILE", help="write the time responses as CSV")
     p.add_argument("--json", action="store_true", help="print scenario and metrics as JSON")

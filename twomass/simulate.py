@@ -4,13 +4,15 @@ Model (real plant = nominal × (1 + err), :meth:`TwoMassPlant.with_errors`)::
 
     T_s   = K_s dz(θ, b)           dz(x, b) = x - b (x > b), x + b (x < -b), 0 otherwise
     J_M ω_M' = T_M - T_s           J_L ω_L' = T_s - T_L            θ' = ω_M - ω_L   (Fig. 3)
-    u     = Kp e + KI x_I,  x_I' = e,  e = ω_ref - ω_M               (eq. 29)
+    u     = Kp (β ω_ref - ω_M) + KI x_I,  x_I' = e,  e = ω_ref - ω_M   (eq. 29)
     z'    = ω_o (T_M + ω_o J_n ω_M - z),   d̂ = z - ω_o J_n ω_M       (Figs. 6, 11)
     T_M   = sat(a u + b d̂, ±T_max)                                    (Fig. 13)
 
 with (a, b, J_n, ω_o) = (K, 1-K, J_M0, ratio·ω_r) for the fast observer
 (eqs. 6, 9), (1, 1, r J_M0, ω_o) for the slow one (eqs. 38-43) and (1, 0, -, -)
-for the plain PI baseline. The observer is fed the applied (limited) torque.
+for the plain PI baseline. β = 1 is the PI controller, β = 0 the I-P one
+(``reference_path = "ip"``: the reference enters through the integrator only).
+The observer is fed the applied (limited) torque.
 Anti-windup (optional) is back-calculation with tracking time Kp/KI:
 x_I' = e + (T_M - T_cmd)/(a Kp). A sampled controller (``sample_time > 0``)
 updates PI and observer every period (x_I += Ts e, exact ZOH of the observer
@@ -28,7 +30,7 @@ from typing import Iterable
 import numpy as np
 
 from . import _kernel as K
-from .loops import design_observer
+from .loops import design_observer, setpoint_weight
 from .scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup", "METRIC_NAMES"]
@@ -104,6 +106,7 @@ def _params(scenario: Scenario, n_steps: int) -> np.ndarray:
     p[K.P_TS] = s.sample_time
     p[K.P_REF], p[K.P_DIST], p[K.P_TD] = s.ref_step, s.disturbance_step, s.disturbance_time
     p[K.P_TEND], p[K.P_NSTEP] = s.t_end, n_steps
+    p[K.P_SPW] = setpoint_weight(s.reference_path)
     return p
 
 

@@ -1,0 +1,369 @@
+"""SampledLoop against the kernel's sampled simulation and an independent c2d block diagram.
+
+Independent references:
+
+* ``twomass.simulate`` (the numba kernel's exact piecewise integration with the
+  sampled controller) at the sample instants, against python-control's step
+  response of the discrete loops;
+* the same loop assembled block by block from python-control's ``c2d(..., 'zoh')``
+  of the continuous plant and of the two observer paths (d̂ = ZOH{ω_o/(s+ω_o)} T_M
+  - ZOH{J_n ω_o s/(s+ω_o)} ω_M) closed with ``control.interconnect``;
+* the continuous ClosedLoop for T -> 0.
+"""
+import dataclasses
+import math
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+import twomass
+from twomass import ClosedLoop, DisturbanceObserver, Scenario
+from twomass.loops import LOOP_NAMES, Margins
+from twomass.sampled import SampledLoop, discrete_or_continuous, sampled_loop
+
+KINDS = ["fast", "slow", "pi"]
+# sample times per observer that keep the default real plant stable (the fast observer's
+# sampled loop is unstable from T ~ 0.04 s at R0 = 1, see test_fast_observer_destabilized)
+SAMPLE_TIMES = {"fast": (0.01, 0.03), "slow": (0.05, 0.2), "pi": (0.05, 0.2)}
+T_D = 9.6          # load step time: a multiple of every sample time used (0.01, 0.03, 0.05, 0.2)
+T_END = 20.0
+N_POINTS = 2001    # output spacing 0.01 s: every sample instant is an output point
+
+
+def linear(**kw):
+    base = dict(backlash=0.0, torque_limit=math.inf, t_end=T_END, disturbance_time=T_D)
+    base.update(kw)
+    return Scenario(**base)
+
+
+def step(sys, n):
+    """python-control's step response at k = 0 .. n-1 (one input, one output)."""
+    return np.asarray(control.step_response(sys, timepts=np.arange(n) * sys.dt).outputs,
+                      dtype=float).ravel()
+
+
+def predicted(sl, s, output, n, form):
+    """ω at t = kT: reference step response + load step response delayed to T_D (superposition)."""
+    T = s.sample_time
+    kd = int(round(s.disturbance_time / T))
+    assert abs(kd * T - s.disturbance_time) < 1e-12
+    get = getattr(sl, form)
+    yr = step(get(f"ref_to_{output}"), n)
+    yl = step(get(f"load_to_{output}"), n)
+    return s.ref_step * yr + s.disturbance_step * np.concatenate([np.zeros(kd), yl[:n - kd]])
+
+
+def sampled_sim(s, n_points=N_POINTS):
+    r = twomass.simulate(s, n_points=n_points)
+    every = int(round(s.sample_time / (r.t[1] - r.t[0])))
+    assert np.allclose(r.t[::every], np.arange(len(r.t[::every])) * s.sample_time, atol=1e-12)
+    return r, every
+
+
+# ---------------------------------------------------------------- (1) vs the simulation
+CASES = [(k, T, R0) for k in KINDS for T in SAMPLE_TIMES[k] for R0 in (1.0, 4.0)]
+
+
+@pytest.mark.parametrize("kind,T,R0", CASES)
+def test_step_responses_match_simulation(kind, T, R0):
+    s = linear(observer=kind, sample_time=T, inertia_ratio=R0)
+    sl = sampled_loop(s)
+    assert sl.stable
+    r, every = sampled_sim(s)
+    assert r.diverged_at == math.inf
+    n = len(r.t[::every])
+    for output, sim in (("omega_L", r.omega_L), ("omega_M", r.omega_M)):
+        sim = sim[::every]
+        # state-space form: only rounding separates the two exact solutions
+        # (measured: <= 4e-14 for every case here)
+        np.testing.assert_allclose(predicted(sl, s, output, n, "ss"), sim, rtol=0, atol=1e-11)
+        # transfer-function form: its z-polynomials lose digits as the poles cluster near z = 1
+        # (measured: <= 6e-8 for T >= 0.03 s, 7e-7 for T = 0.01 s)
+        np.testing.assert_allclose(predicted(sl, s, output, n, "tf"), sim, rtol=0,
+                                   atol=1e-7 if T >= 0.03 else 2e-6)
+    # the kernel holds the torque over each period: T_M at kT equals T_M just before (k+1)T
+    held = r.T_M[every - 1::every]
+    assert np.max(np.abs(r.T_M[::every][:len(held)] - held)) < 1e-12
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_ip_path_matches_simulation(kind):
+    if "reference_path" not in {f.name for f in dataclasses.fields(Scenario)}:
+        pytest.skip("Scenario has no reference_path yet")
+    T = SAMPLE_TIMES[kind][1]
+    s = linear(observer=kind, sample_time=T, reference_path="ip")
+    sl = sampled_loop(s)
+    assert sl.reference_path == "ip"
+    r, every = sampled_sim(s)
+    n = len(r.t[::every])
+    for output, sim in (("omega_L", r.omega_L), ("omega_M", r.omega_M)):
+        np.testing.assert_allclose(predicted(sl, s, output, n, "ss"), sim[::every], rtol=0, atol=1e-10)
+    # same poles as the PI path, different reference response
+    pi = SampledLoop(sl.plant, sl.Kp, sl.KI, sl.observer, T, "pi")
+    np.testing.assert_allclose(np.sort_complex(sl.poles), np.sort_complex(pi.poles), atol=1e-12)
+    assert np.max(np.abs(step(sl.ss("ref_to_omega_L"), 50) - step(pi.ss("ref_to_omega_L"), 50))) > 1e-3
+
+
+def test_load_step_between_samples_is_not_the_discrete_model():
+    """The check above can fail: a load step half a period off the sample grid breaks it."""
+    T = 0.2
+    s = linear(observer="slow", sample_time=T)
+    sl = sampled_loop(s)
+    r, every = sampled_sim(s.replace(disturbance_time=T_D + T / 2))
+    sim = r.omega_L[::every]
+    err = np.abs(predicted(sl, s, "omega_L", len(sim), "ss") - sim)
+    assert np.max(err) > 1e-3
+
+
+def test_unstable_loop_matches_simulation_until_divergence():
+    s = linear(observer="fast", sample_time=0.05, disturbance_step=0.0)
+    sl = sampled_loop(s)
+    assert not sl.stable
+    r, every = sampled_sim(s)
+    assert r.diverged_at < T_END
+    sim = r.omega_L[::every]
+    ok = np.isfinite(sim) & (np.abs(sim) < 1e6)
+    y = predicted(sl, s, "omega_L", len(sim), "ss")
+    np.testing.assert_allclose(y[ok], sim[ok], rtol=1e-8, atol=1e-10)
+
+
+# ---------------------------------------------------------------- independent c2d block diagram
+def block_diagram(sl: SampledLoop):
+    """The sampled loop built from python-control c2d pieces and interconnect."""
+    T, P, o = sl.sample_time, sl.plant, sl.observer
+    a, b, Jn, wo = o.input_gain, o.feedback_gain, o.J_n, o.omega_o
+    A = [[0, 0, -P.K_s / P.J_M], [0, 0, P.K_s / P.J_L], [1, -1, 0]]
+    Bc = [[1 / P.J_M, 0], [0, -1 / P.J_L], [0, 0]]
+    plant = control.c2d(control.ss(A, Bc, [[1, 0, 0], [0, 1, 0]], 0), T, "zoh",
+                        inputs=["TM", "TL"], outputs=["wM", "wL"], name="plant")
+    blocks = [plant]
+    if b != 0:
+        blocks.append(control.c2d(control.tf([wo], [1, wo]), T, "zoh", inputs="TM", outputs="d1",
+                                  name="obs_T"))
+        blocks.append(control.c2d(control.tf([Jn * wo, 0], [1, wo]), T, "zoh", inputs="wM",
+                                  outputs="d2", name="obs_w"))
+        blocks.append(control.summing_junction(["d1", "-d2"], "dhat", name="dhat"))
+        blocks.append(control.ss([], [], [], [[a, b]], dt=T, inputs=["u", "dhat"], outputs="TM",
+                                 name="mix"))
+    else:
+        blocks.append(control.ss([], [], [], [[a]], dt=T, inputs="u", outputs="TM", name="mix"))
+    beta = 1.0 if sl.reference_path == "pi" else 0.0
+    integ = control.tf([sl.KI * T], [1, -1], dt=T, inputs="e", outputs="ui", name="integ")
+    prop = control.ss([], [], [], [[beta * sl.Kp, -sl.Kp]], dt=T, inputs=["r", "wM"],
+                      outputs="up", name="prop")
+    err = control.summing_junction(["r", "-wM"], "e", name="err", dt=T)
+    usum = control.summing_junction(["ui", "up"], "u", name="usum", dt=T)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        closed = control.interconnect(blocks + [integ, prop, err, usum], inplist=["r", "TL"],
+                                      outlist=["wM", "wL"], dt=T)
+        observed = control.interconnect(blocks, inplist=["u", "TL"], outlist=["wM"], dt=T)
+        pi_e = control.tf2ss(control.tf([sl.Kp, sl.KI * T - sl.Kp], [1, -1], dt=T))  # Kp + KI T/(z-1)
+    return {
+        "ref_to_omega_M": closed[0, 0], "ref_to_omega_L": closed[1, 0],
+        "load_to_omega_M": closed[0, 1], "load_to_omega_L": closed[1, 1],
+        "plant_observed": observed[0, 0],
+        "plant_bare": control.c2d(P.motor_tf(), T, "zoh"),
+        "open_loop": control.series(pi_e, observed[0, 0]),
+    }
+
+
+BLOCK_CASES = [(k, T, R0, path) for k in KINDS for T in (0.01, 0.1) for R0 in (0.2, 1.0, 5.0)
+               for path in ("pi", "ip")]
+
+
+@pytest.mark.parametrize("kind,T,R0,path", BLOCK_CASES)
+def test_matches_block_diagram(kind, T, R0, path):
+    s = Scenario(observer=kind, inertia_ratio=R0, sample_time=T, err_JM=-0.1, err_JL=0.15,
+                 err_Ks=0.2)
+    cl = s.loop()
+    sl = SampledLoop(cl.plant, cl.Kp, cl.KI, cl.observer, T, path)
+    ref = block_diagram(sl)
+    w = np.logspace(-2, 0, 60) * sl.nyquist * 0.999
+    got = sl.frequency_response(w)
+    assert tuple(got) == LOOP_NAMES
+    for name in LOOP_NAMES:
+        expected = np.squeeze(control.frequency_response(ref[name], w).complex)
+        np.testing.assert_allclose(got[name], expected, rtol=1e-8, atol=1e-12 * np.max(np.abs(expected)),
+                                   err_msg=name)
+    # python-control's own evaluation of our objects agrees with ours
+    for name in ("ref_to_omega_L", "open_loop"):
+        np.testing.assert_allclose(np.squeeze(control.frequency_response(sl.ss(name), w).complex),
+                                   got[name], rtol=1e-9)
+        tf = sl.tf(name)
+        assert isinstance(tf, control.TransferFunction) and tf.dt == T
+
+
+def test_closed_loop_is_feedback_of_open_loop():
+    sl = sampled_loop(Scenario(observer="slow", sample_time=0.1))
+    L = sl.tf("open_loop")
+    w = np.logspace(-2, 1.4, 50)
+    expected = np.squeeze(control.frequency_response(control.feedback(L, 1), w).complex)
+    np.testing.assert_allclose(sl.frequency_response(w, ["ref_to_omega_M"])["ref_to_omega_M"],
+                               expected, rtol=1e-7)
+
+
+# ---------------------------------------------------------------- (2) T -> 0
+@pytest.mark.parametrize("R0", [0.2, 1.0, 4.0])
+@pytest.mark.parametrize("kind", KINDS)
+def test_small_sample_time_approaches_continuous(kind, R0):
+    errs = {}
+    for T in (1e-3, 1e-4):
+        s = Scenario(observer=kind, inertia_ratio=R0, sample_time=T, t_end=10.0, disturbance_time=5.0)
+        cl, sl = s.loop(), sampled_loop(s)
+        w = np.logspace(-2, math.log10(0.5), 50) * s.real_plant().omega_a   # below ω_a
+        fd, fc = sl.frequency_response(w), cl.frequency_response(w)
+        errs[T] = max(np.max(np.abs(fd[k] / fc[k] - 1.0)) for k in LOOP_NAMES)
+    # measured at T = 1e-4: <= 5.7e-3 (fast, R0 = 0.2), 6.3e-4 (fast, R0 = 1), 1.1e-4 (slow, pi)
+    assert errs[1e-4] < (1e-2 if kind == "fast" else 2e-4)
+    assert 8.0 < errs[1e-3] / errs[1e-4] < 12.5          # first order in T
+    # the z-plane poles map back to the continuous ones: s_i = log(z_i) / T
+    ps, pc = sl.poles_s, cl.poles
+    assert len(ps) == len(pc)
+    for p in pc:
+        assert np.min(np.abs(ps - p)) < 2e-2 * abs(p) + 1e-9
+
+
+# ---------------------------------------------------------------- (3) poles vs divergence
+@pytest.mark.parametrize("kind,T_stable,T_unstable", [("fast", 0.03, 0.05), ("slow", 0.5, 1.0)])
+def test_poles_predict_divergence(kind, T_stable, T_unstable):
+    t_end = 20.0 if kind == "fast" else 200.0
+    for T, expect in ((T_stable, True), (T_unstable, False)):
+        s = Scenario(observer=kind, sample_time=T, backlash=0.0, torque_limit=math.inf,
+                     t_end=t_end, disturbance_time=t_end / 2, disturbance_step=0.0)
+        sl = sampled_loop(s)
+        assert sl.stable is expect
+        r = twomass.simulate(s, n_points=2001)   # output spacing 0.01 s / 0.1 s: T is a multiple
+        assert (r.diverged_at == math.inf) is expect
+        assert r.metrics["stable"] is expect
+        if not expect:
+            # the simulated growth per sample is the largest pole modulus
+            sim = r.omega_L - s.ref_step
+            every = int(round(T / (r.t[1] - r.t[0])))
+            e = np.abs(sim[::every])
+            ok = np.flatnonzero(np.isfinite(e) & (e < 1e6))
+            # compare the envelope over one period of the dominant pole, 3 periods apart
+            W = int(math.ceil(2 * math.pi / max(abs(np.angle(sl.poles[0])), 0.1)))
+            k2 = ok[-1]
+            k1 = k2 - 3 * W
+            growth = (np.max(e[k2 - W:k2 + 1]) / np.max(e[k1 - W:k1 + 1])) ** (1.0 / (k2 - k1))
+            assert growth == pytest.approx(sl.spectral_radius, rel=2e-2)
+
+
+def test_fast_observer_destabilized():
+    """Default scenario (R0 = 1, real plant): the fast observer's sampled loop loses
+    stability at T ≈ 0.0395 s (ω_o T ≈ 1.58); slow and plain PI stay stable there."""
+    rho = {T: sampled_loop(Scenario(sample_time=T)).spectral_radius for T in (0.039, 0.040)}
+    assert rho[0.039] < 1.0 < rho[0.040]
+    for kind in ("slow", "pi"):
+        assert sampled_loop(Scenario(observer=kind, sample_time=0.2)).stable
+
+
+# ---------------------------------------------------------------- frequency response details
+def test_periodic_and_mirrored_about_nyquist():
+    sl = sampled_loop(Scenario(observer="slow", sample_time=0.1))
+    ws = 2 * sl.nyquist
+    assert sl.nyquist == pytest.approx(math.pi / 0.1)
+    w = np.linspace(0.1, 0.9, 9) * sl.nyquist
+    a = sl.frequency_response(w)
+    b = sl.frequency_response(w + ws)
+    c = sl.frequency_response(ws - w)
+    for name in LOOP_NAMES:
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-9)
+        np.testing.assert_allclose(c[name], np.conj(a[name]), rtol=1e-9)
+        assert np.all(np.isfinite(sl.frequency_response(np.linspace(0.1, 5, 7) * sl.nyquist,
+                                                        [name])[name]))
+
+
+def test_dc_values_and_shape():
+    sl = sampled_loop(Scenario(observer="fast", sample_time=0.01))
+    w = np.array([[0.0, 1.0], [2.0, 3.0]])
+    fr = sl.frequency_response(w, ["ref_to_omega_L", "load_to_omega_L", "plant_bare"])
+    assert fr["ref_to_omega_L"].shape == (2, 2)
+    assert fr["ref_to_omega_L"][0, 0] == pytest.approx(1.0, abs=1e-9)   # integral action
+    assert abs(fr["load_to_omega_L"][0, 0]) < 1e-9
+    assert np.isinf(fr["plant_bare"][0, 0])                              # pole at z = 1
+    assert list(sl.frequency_response([1.0], "plant_bare")) == ["plant_bare"]
+
+
+# ---------------------------------------------------------------- margins
+@pytest.mark.parametrize("kind,T", [("fast", 0.01), ("fast", 0.03), ("slow", 0.05), ("slow", 0.2),
+                                    ("pi", 0.2)])
+def test_margins(kind, T):
+    sl = sampled_loop(Scenario(observer=kind, sample_time=T))
+    m = sl.margins()
+    assert isinstance(m, Margins)
+    L = sl.tf("open_loop")
+
+    def Lw(w):
+        return complex(np.squeeze(control.frequency_response(L, [w]).complex))
+
+    assert abs(Lw(m.omega_phase)) == pytest.approx(1.0, rel=1e-6)
+    pm = math.degrees(np.angle(Lw(m.omega_phase))) + 180.0
+    assert ((pm - m.phase_margin + 180.0) % 360.0) - 180.0 == pytest.approx(0.0, abs=1e-4)
+    assert 0 < m.omega_gain <= sl.nyquist * (1 + 1e-12)
+    # scaling the loop by the gain margin puts a closed-loop pole on the unit circle at ω_gain
+    poles = control.feedback(m.gain_margin * sl.ss("open_loop"), 1).poles()
+    k = np.argmin(np.abs(np.abs(poles) - 1.0))
+    assert abs(poles[k]) == pytest.approx(1.0, abs=1e-5)
+    assert abs(np.angle(poles[k])) == pytest.approx(m.omega_gain * T, abs=1e-4)
+
+
+def test_margins_approach_continuous():
+    s = Scenario(observer="slow", sample_time=1e-3)
+    md, mc = sampled_loop(s).margins(), s.loop().margins()
+    assert md.phase_margin == pytest.approx(mc.phase_margin, abs=0.1)
+    assert md.omega_phase == pytest.approx(mc.omega_phase, rel=1e-2)
+
+
+# ---------------------------------------------------------------- convenience and inputs
+def test_discrete_or_continuous():
+    s = Scenario(observer="slow")
+    c = discrete_or_continuous(s, "slow")
+    d = discrete_or_continuous(s.replace(sample_time=0.1), "slow")
+    assert isinstance(c, ClosedLoop) and isinstance(d, SampledLoop)
+    for loop in (c, d):
+        fr = loop.frequency_response(np.array([0.1, 1.0]), ["ref_to_omega_L"])
+        assert fr["ref_to_omega_L"].shape == (2,)
+        assert loop.poles.size and loop.stable
+    assert discrete_or_continuous(s.replace(sample_time=0.1), "fast", real=False).plant \
+        == s.nominal_plant()
+    # the observer argument is honoured
+    assert sampled_loop(s.replace(sample_time=0.1), "pi").observer.feedback_gain == 0.0
+    assert len(sampled_loop(s.replace(sample_time=0.1), "pi").poles) == 4
+    assert len(sampled_loop(s.replace(sample_time=0.1)).poles) == 5
+
+
+def test_bad_inputs():
+    s = Scenario(sample_time=0.01)
+    with pytest.raises(ValueError, match="sample_time"):
+        sampled_loop(Scenario())
+    with pytest.raises(ValueError, match="Scenario"):
+        sampled_loop("fast")
+    with pytest.raises(ValueError, match="observer"):
+        sampled_loop(s, "medium")
+    sl = sampled_loop(s)
+    for bad in ("nope", "plant"):
+        with pytest.raises(ValueError, match="unknown loop"):
+            sl.tf(bad)
+        with pytest.raises(ValueError, match="unknown loop"):
+            sl.ss(bad)
+        with pytest.raises(ValueError, match="unknown loop"):
+            sl.frequency_response([1.0], ["ref_to_omega_L", bad])
+    with pytest.raises(ValueError, match="n_grid"):
+        sl.margins(n_grid=3)
+    args = (sl.plant, sl.Kp, sl.KI, sl.observer)
+    for T in (0.0, -0.1, math.nan, math.inf, "0.1"):
+        with pytest.raises(ValueError, match="sample_time"):
+            SampledLoop(*args, T)
+    with pytest.raises(ValueError, match="reference_path"):
+        SampledLoop(*args, 0.01, "p-i")
+    with pytest.raises(ValueError, match="Kp"):
+        SampledLoop(sl.plant, math.nan, sl.KI, sl.observer, 0.01)
+    ideal = DisturbanceObserver(2.0, -1.0, 0.5, math.inf)
+    with pytest.raises(ValueError, match="cut-off"):
+        SampledLoop(sl.plant, sl.Kp, sl.KI, ideal, 0.01)
+    # the plain PI's ideal (unused) observer is fine
+    SampledLoop(sl.plant, sl.Kp, sl.KI, DisturbanceObserver(1.0, 0.0, 0.5, math.inf), 0.01)

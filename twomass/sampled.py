@@ -1,0 +1,467 @@
+"""Sampled-data linear loop: the kernel's sampled controller as discrete-time systems.
+
+With ``Scenario.sample_time = T > 0`` the simulation kernel
+(:func:`twomass._kernel._sample`, :func:`twomass._kernel.simulate_one`) runs the
+PI controller and the disturbance observer only at t = kT and holds the motor
+torque in between. Without backlash and torque limit that loop is linear and
+time-invariant at the sample instants; this module gives it exactly, as
+python-control discrete-time systems with ``dt = T``.
+
+The kernel's discrete equations (linear mode: no saturation, so the
+anti-windup term is zero), with the state sampled at t = kT just before the
+controller runs::
+
+    e_k   = ω_ref,k - ω_M,k
+    u_k   = Kp e_k + KI x_I,k          ("pi" path; the integral is the *old* x_I)
+    d̂_k  = z_k - ω_o J_n ω_M,k                               (Figs. 6, 11)
+    T_k   = a u_k + b d̂_k            held on [kT, (k+1)T)      (ZOH, Fig. 13)
+    x_I,k+1 = x_I,k + T e_k           forward-Euler integrator (eq. 29 sampled)
+    z_k+1 = e^{-ω_o T} z_k + (1 - e^{-ω_o T}) (T_k + ω_o J_n ω_M,k)
+
+The last line is the exact solution of the observer filter
+z' = ω_o (T_M + ω_o J_n ω_M - z) over one period with T_M = T_k and ω_M frozen
+at its sample; per path it is the ZOH equivalent of the continuous observer
+(d̂ = ω_o/(s+ω_o) T_M - J_n ω_o s/(s+ω_o) ω_M). The plant
+(J_M ω_M' = T_M - K_s θ, J_L ω_L' = K_s θ - T_L, θ' = ω_M - ω_L) is
+integrated exactly between the samples, so its discrete model is its exact
+ZOH discretization (Φ = e^{A T}, Γ = ∫_0^T e^{A s} ds B). For the I-P
+reference path (``reference_path="ip"``) the proportional term acts on the
+measurement only: u_k = KI x_I,k - Kp ω_M,k (x_I still integrates e_k).
+
+Loops (same names as :data:`twomass.loops.LOOP_NAMES`; all map sampled
+inputs to the outputs at the sample instants)
+
+======================  =====================================================
+``ref_to_omega_M/L``    ω_ref,k -> ω_M,k / ω_L,k, whole sampled loop
+``load_to_omega_M/L``   T_L -> ω_M,k / ω_L,k with T_L constant over every
+                        period (a step starting on a sample instant is exact;
+                        a load varying between samples is not represented)
+``plant_observed``      u_k -> ω_M,k: ZOH plant with the discrete observer
+                        loop closed (what the discrete PI sees, cf. eq. 28)
+``plant_bare``          T_k -> ω_M,k: ZOH discretization of T_M -> ω_M
+``open_loop``           e_k -> ω_M,k: (Kp + KI T/(z - 1)) · plant_observed
+                        (loop broken at the PI's speed measurement; the same
+                        for both reference paths)
+======================  =====================================================
+
+Frequency responses are evaluated at z = e^{jωT}. They are periodic in ω with
+period 2π/T and conjugate-symmetric about the Nyquist frequency π/T
+(:attr:`SampledLoop.nyquist`); values above π/T are returned (finite) but are
+aliases, so a Bode plot should be cut at π/T.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import brentq
+
+from ._validate import check_finite, check_positive
+from .loops import LOOP_NAMES, Margins
+from .observer import DisturbanceObserver
+from .plant import TwoMassPlant
+
+__all__ = ["SampledLoop", "sampled_loop", "discrete_or_continuous", "REFERENCE_PATHS"]
+
+#: Reference paths: PI (Kp on the error) and I-P (Kp on the measurement only).
+REFERENCE_PATHS = ("pi", "ip")
+
+
+def _zoh_plant(plant: TwoMassPlant, T: float):
+    """Exact ZOH discretization of the plant states [ω_M, ω_L, θ] (Fig. 3).
+
+    Returns Φ - I, Γ_M (motor torque column) and Γ_L (load torque column).
+    """
+    JM, JL, Ks = plant.J_M, plant.J_L, plant.K_s
+    A = np.array([[0.0, 0.0, -Ks / JM],          # J_M ω_M' = T_M - K_s θ   (Fig. 3)
+                  [0.0, 0.0, Ks / JL],           # J_L ω_L' = K_s θ - T_L
+                  [1.0, -1.0, 0.0]])             # θ' = ω_M - ω_L
+    # ZOH exact discretization: expm([[A, I], [0, 0]] T) = [[Φ, ∫_0^T e^{As} ds], [0, I]]
+    aug = np.zeros((6, 6))
+    aug[:3, :3] = A * T
+    aug[:3, 3:] = np.eye(3) * T
+    E = scipy.linalg.expm(aug)
+    S = E[:3, 3:]                                 # ∫_0^T e^{As} ds
+    Phi_m1 = A @ S                                # Φ - I = A ∫_0^T e^{As} ds (no cancellation)
+    G_M = S @ np.array([1.0 / JM, 0.0, 0.0])
+    G_L = S @ np.array([0.0, -1.0 / JL, 0.0])
+    return Phi_m1, G_M, G_L
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The kernel's sampled PI + observer loop on a (real) two-mass plant.
+
+    Parameters
+    ----------
+    plant : TwoMassPlant
+        The real plant (nominal × (1 + error)).
+    Kp, KI : float
+        PI gains (plant units).
+    observer : DisturbanceObserver
+        The observer as designed on the nominal plant; an ideal one
+        (ω_o = ∞) is only allowed without feedback (b = 0, plain PI).
+    sample_time : float
+        Controller period T (s), > 0.
+    reference_path : {"pi", "ip"}, optional
+        PI: u = Kp e + KI ∫e; I-P: u = KI ∫e - Kp ω_M.
+
+    Attributes
+    ----------
+    matrices : dict
+        ``name -> (A - I, B, C, D)`` of the discrete state-space model of every
+        loop in :data:`LOOP_NAMES` (A - I is kept because A -> I for T -> 0).
+    states : tuple of str
+        State names of the closed loops (``"z"`` is absent when b = 0).
+    nyquist : float
+        π / T (rad/s).
+
+    Raises
+    ------
+    ValueError
+        For a non-positive sample time, an unknown reference path or an ideal
+        observer with feedback.
+    """
+
+    plant: TwoMassPlant
+    Kp: float
+    KI: float
+    observer: DisturbanceObserver
+    sample_time: float
+    reference_path: str = "pi"
+    matrices: dict = field(init=False, repr=False, compare=False)
+    states: tuple = field(init=False, repr=False, compare=False)
+    nyquist: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        T = check_positive("sample_time", self.sample_time)
+        object.__setattr__(self, "sample_time", T)
+        check_finite("Kp", self.Kp)
+        check_finite("KI", self.KI)
+        if self.reference_path not in REFERENCE_PATHS:
+            raise ValueError(f"reference_path must be one of {REFERENCE_PATHS}, "
+                             f"got {self.reference_path!r}")
+        obs = self.observer
+        a, b, Jn, wo = obs.input_gain, obs.feedback_gain, obs.J_n, obs.omega_o
+        with_z = b != 0.0
+        if with_z and obs.ideal:
+            raise ValueError("a sampled observer needs a finite cut-off omega_o "
+                             "(the ideal observer has no sampled form)")
+        Kp, KI = float(self.Kp), float(self.KI)
+        Kr = Kp if self.reference_path == "pi" else 0.0   # Kp on ω_ref (PI) or not (I-P)
+        Pm1, G_M, G_L = _zoh_plant(self.plant, T)
+        # observer: e^{-ω_o T} - 1 and 1 - e^{-ω_o T} (exact ZOH of the filter, via expm1)
+        ez_m1 = math.expm1(-wo * T) if with_z else 0.0
+        one_m_ez = -ez_m1
+
+        # ---- closed loop, states [ω_M, ω_L, θ, x_I, (z)], inputs [ω_ref, T_L]
+        n = 5 if with_z else 4
+        iz = 4
+        # T_k = g·x + a Kr ω_ref with g = [-a Kp - b ω_o J_n, 0, 0, a KI, b]  (Figs. 6, 11, eq. 29)
+        g = np.zeros(n)
+        g[0] = -a * Kp - (b * wo * Jn if with_z else 0.0)
+        g[3] = a * KI
+        if with_z:
+            g[iz] = b
+        g_r = a * Kr
+        M = np.zeros((n, n))                       # A_cl - I
+        B = np.zeros((n, 2))
+        M[:3, :3] = Pm1                             # plant: x_p+ = Φ x_p + Γ_M T_k + Γ_L T_L
+        M[:3, :] += np.outer(G_M, g)
+        B[:3, 0] = G_M * g_r
+        B[:3, 1] = G_L
+        M[3, 0] = -T                                # x_I+ = x_I + T (ω_ref - ω_M) (forward Euler)
+        B[3, 0] = T
+        if with_z:
+            # z+ = e^{-ω_o T} z + (1 - e^{-ω_o T})(T_k + ω_o J_n ω_M)  (kernel _sample: exact ZOH)
+            M[iz, :] = one_m_ez * g
+            M[iz, 0] += one_m_ez * wo * Jn
+            M[iz, iz] += ez_m1
+            B[iz, 0] = one_m_ez * g_r
+        C_M, C_L = np.eye(n)[[0]], np.eye(n)[[1]]
+        D0 = np.zeros((1, 1))
+        mats = {
+            "ref_to_omega_M": (M, B[:, [0]], C_M, D0),
+            "ref_to_omega_L": (M, B[:, [0]], C_L, D0),
+            "load_to_omega_M": (M, B[:, [1]], C_M, D0),
+            "load_to_omega_L": (M, B[:, [1]], C_L, D0),
+        }
+
+        # ---- plant seen by the PI: states [ω_M, ω_L, θ, (z)], input u_k
+        m = 4 if with_z else 3
+        h = np.zeros(m)                             # T_k = a u_k + h·x, h = [-b ω_o J_n, 0, 0, b]
+        if with_z:
+            h[0], h[3] = -b * wo * Jn, b
+        Mo = np.zeros((m, m))
+        Bo = np.zeros((m, 1))
+        Mo[:3, :3] = Pm1
+        Mo[:3, :] += np.outer(G_M, h)
+        Bo[:3, 0] = G_M * a
+        if with_z:
+            Mo[3, :] = one_m_ez * h
+            Mo[3, 0] += one_m_ez * wo * Jn
+            Mo[3, 3] += ez_m1
+            Bo[3, 0] = one_m_ez * a
+        mats["plant_observed"] = (Mo, Bo, np.eye(m)[[0]], D0)
+        mats["plant_bare"] = (Pm1, G_M.reshape(3, 1), np.eye(3)[[0]], D0)
+
+        # ---- open loop e_k -> ω_M,k: states [plant_observed states, x_I]
+        # u_k = Kp e_k + KI x_I,k, x_I+ = x_I + T e_k, i.e. C(z) = Kp + KI T / (z - 1)
+        Ml = np.zeros((m + 1, m + 1))
+        Bl = np.zeros((m + 1, 1))
+        Ml[:m, :m] = Mo
+        Ml[:m, m] = Bo[:, 0] * KI
+        Bl[:m, 0] = Bo[:, 0] * Kp
+        Bl[m, 0] = T
+        mats["open_loop"] = (Ml, Bl, np.eye(m + 1)[[0]], D0)
+
+        object.__setattr__(self, "matrices", mats)
+        names = ("omega_M", "omega_L", "theta", "x_I") + (("z",) if with_z else ())
+        object.__setattr__(self, "states", names)
+        object.__setattr__(self, "nyquist", math.pi / T)
+
+    # -- access ------------------------------------------------------------
+    def _get(self, name):
+        try:
+            return self.matrices[name]
+        except (KeyError, TypeError):
+            raise ValueError(f"unknown loop {name!r}; expected one of {LOOP_NAMES}") from None
+
+    def ss(self, name: str):
+        """One loop as a python-control discrete-time state-space system.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`LOOP_NAMES`.
+
+        Returns
+        -------
+        control.StateSpace
+            ``x_{k+1} = A x_k + B v_k``, ``y_k = C x_k + D v_k``, ``dt = T``.
+        """
+        import control
+
+        Mm1, B, C, D = self._get(name)
+        return control.ss(Mm1 + np.eye(len(Mm1)), B, C, D, dt=self.sample_time)
+
+    def tf(self, name: str):
+        """One loop as a python-control discrete-time transfer function.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`LOOP_NAMES`.
+
+        Returns
+        -------
+        control.TransferFunction
+            In z, ``dt = T`` (``control.ss2tf`` of :meth:`ss`). Its
+            coefficients lose accuracy as T -> 0 (all poles cluster at
+            z = 1): step responses through it agree with the simulation to
+            ~6e-8 at T = 0.05 s but only ~7e-7 at T = 0.01 s, against ~4e-14
+            through :meth:`ss`; :meth:`frequency_response` uses the state space.
+        """
+        import control
+
+        return control.ss2tf(self.ss(name))
+
+    @property
+    def A(self) -> np.ndarray:
+        """Closed-loop state matrix A (the states of :attr:`states`)."""
+        M = self.matrices["ref_to_omega_M"][0]
+        return M + np.eye(len(M))
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles in the z-plane, sorted by decreasing modulus."""
+        p = np.linalg.eigvals(self.A)
+        return p[np.argsort(-np.abs(p), kind="stable")]
+
+    @property
+    def poles_s(self) -> np.ndarray:
+        """Equivalent s-plane poles log(z) / T (principal branch), same order as :attr:`poles`."""
+        with np.errstate(divide="ignore"):
+            return np.log(self.poles.astype(complex)) / self.sample_time
+
+    @property
+    def spectral_radius(self) -> float:
+        """Largest pole modulus max |z| (< 1 when stable)."""
+        return float(np.max(np.abs(self.poles)))
+
+    @property
+    def stable(self) -> bool:
+        """True when every closed-loop pole lies strictly inside the unit circle."""
+        return self.spectral_radius < 1.0
+
+    # -- frequency domain --------------------------------------------------
+    def _response(self, name, omega):
+        Mm1, B, C, D = self._get(name)
+        w = np.asarray(omega, dtype=float)
+        zm1 = np.expm1(1j * w.ravel() * self.sample_time)      # z - 1, z = e^{jωT}
+        n = len(Mm1)
+        K = zm1[:, None, None] * np.eye(n) - Mm1                # zI - A = (z - 1) I - (A - I)
+        rhs = np.broadcast_to(B.astype(complex), (len(zm1), n, 1))
+        try:
+            X = np.linalg.solve(K, rhs)
+        except np.linalg.LinAlgError:                           # an ω exactly on a pole
+            X = np.zeros((len(zm1), n, 1), dtype=complex)
+            pole = np.zeros(len(zm1), dtype=bool)
+            for i in range(len(zm1)):
+                try:
+                    X[i] = np.linalg.solve(K[i], rhs[i])
+                except np.linalg.LinAlgError:
+                    pole[i] = True
+            H = (C @ X)[:, 0, 0] + D[0, 0]
+            H[pole] = np.inf
+            return H.reshape(w.shape)
+        H = (C @ X)[:, 0, 0] + D[0, 0]                          # C (zI - A)^{-1} B + D
+        return H.reshape(w.shape)
+
+    def frequency_response(self, omega, names=LOOP_NAMES) -> dict:
+        """Complex frequency responses at z = e^{jωT}.
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies (rad/s). Values above :attr:`nyquist` are evaluated too
+            (the response is 2π/T-periodic and mirrored about π/T: aliases).
+        names : sequence of str or str, optional
+            Which loops (default all of :data:`LOOP_NAMES`).
+
+        Returns
+        -------
+        dict
+            ``name -> complex ndarray`` of the same shape as ``omega``
+            (``inf`` exactly on a pole on the unit circle, e.g. z = 1 at ω = 0
+            for ``plant_bare``).
+        """
+        if isinstance(names, str):
+            names = (names,)
+        for name in names:
+            self._get(name)
+        return {name: self._response(name, omega) for name in names}
+
+    def margins(self, n_grid: int = 4000) -> Margins:
+        """Gain and phase margins of the discrete open loop on 0 < ω <= π/T.
+
+        Parameters
+        ----------
+        n_grid : int, optional
+            Log-spaced frequencies scanned for crossings (each one is then
+            refined with Brent's method on the exact response).
+
+        Returns
+        -------
+        Margins
+            Same conventions as :meth:`ClosedLoop.margins`: the gain margin
+            closest to 1 on a log scale over the phase crossovers with
+            Re L < 0 (including ω = π/T, where L is real), the phase margin
+            with the smallest |value| over the gain crossovers. The fast
+            observer's ``plant_observed`` can itself be unstable (a lightly
+            unstable resonance pair for R0 <~ 1, also in continuous time), so
+            margins alone do not decide stability: use :attr:`stable`.
+            python-control's ``stability_margins`` is not used: on these
+            loops (poles clustered near z = 1) it reports spurious crossings.
+        """
+        n_grid = int(n_grid)
+        if n_grid < 10:
+            raise ValueError(f"n_grid must be at least 10, got {n_grid!r}")
+        P, obs = self.plant, self.observer
+        scales = [P.omega_a, P.omega_r, abs(self.KI / self.Kp) if self.Kp else P.omega_a]
+        if not obs.ideal and obs.feedback_gain != 0.0:
+            scales.append(obs.omega_o)
+        lo = 1e-3 * min(min(scales), self.nyquist)
+        w = np.logspace(math.log10(lo), math.log10(self.nyquist), n_grid)
+        w[-1] = self.nyquist
+
+        def L(x):
+            return complex(self._response("open_loop", np.array([x]))[0])
+
+        Lw = self._response("open_loop", w)
+        mag = np.abs(Lw) - 1.0
+        pm, w_pm = math.inf, math.nan
+        cands = []
+        for i in np.flatnonzero(np.sign(mag[:-1]) * np.sign(mag[1:]) < 0):
+            wc = brentq(lambda x: abs(L(x)) - 1.0, w[i], w[i + 1], xtol=1e-14 * w[i + 1])
+            m = math.degrees(np.angle(L(wc))) + 180.0
+            cands.append((((m + 180.0) % 360.0) - 180.0, wc))
+        if cands:
+            pm, w_pm = min(cands, key=lambda c: abs(c[0]))
+        im = Lw.imag
+        cands = []
+        for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
+            wc = brentq(lambda x: L(x).imag, w[i], w[i + 1], xtol=1e-14 * w[i + 1])
+            cands.append((L(wc), wc))
+        Ln = L(self.nyquist)                  # z = -1: L is real there
+        cands.append((complex(Ln.real, 0.0), self.nyquist))
+        neg = [(1.0 / abs(v), wc) for v, wc in cands if v.real < 0 and abs(v) > 0]
+        gm, w_gm = math.inf, math.nan
+        if neg:
+            gm, w_gm = min(neg, key=lambda c: abs(math.log(c[0])))
+        return Margins(float(gm), float(pm), float(w_gm), float(w_pm))
+
+
+def sampled_loop(scenario, observer: str | None = None, *, real: bool = True) -> SampledLoop:
+    """The linear sampled loop of a scenario with ``sample_time > 0``.
+
+    Plant, gains and observer are those of :meth:`Scenario.loop` (the same
+    design and observer the simulation uses); backlash and torque limit are
+    ignored (linear loop). The reference path is
+    ``getattr(scenario, "reference_path", "pi")``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case; ``scenario.sample_time`` is the period T.
+    observer : {"fast", "slow", "pi"}, optional
+        Default: the scenario's observer.
+    real : bool, optional
+        The real plant (default) or the nominal one.
+
+    Returns
+    -------
+    SampledLoop
+
+    Raises
+    ------
+    ValueError
+        If ``scenario`` is not a Scenario, its sample time is 0 (use
+        :meth:`Scenario.loop` or :func:`discrete_or_continuous`), or the
+        observer or reference path is unknown.
+    """
+    from .scenario import Scenario
+
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a twomass.Scenario, got {type(scenario).__name__}")
+    if not scenario.sample_time > 0:
+        raise ValueError("sampled_loop needs scenario.sample_time > 0 (got 0: the controller "
+                         "is continuous; use Scenario.loop or discrete_or_continuous)")
+    cl = scenario.loop(observer, real=real)
+    return SampledLoop(cl.plant, cl.Kp, cl.KI, cl.observer, scenario.sample_time,
+                       getattr(scenario, "reference_path", "pi"))
+
+
+def discrete_or_continuous(scenario, observer: str | None = None, real: bool = True):
+    """The scenario's linear loop: continuous if ``sample_time == 0``, else sampled.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case.
+    observer : {"fast", "slow", "pi"}, optional
+        Default: the scenario's observer.
+    real : bool, optional
+        The real plant (default) or the nominal one.
+
+    Returns
+    -------
+    ClosedLoop or SampledLoop
+        Both have ``frequency_response(omega, names)``, ``poles`` (s-plane for
+        ClosedLoop, z-plane for SampledLoop), ``stable`` and ``margins()``.
+    """
+    if scenario.sample_time > 0:
+        return sampled_loop(scenario, observer, real=real)
+    return scenario.loop(observer, real=real)
