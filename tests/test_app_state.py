@@ -82,8 +82,8 @@ def test_state_bounds_are_scenario_bounds(state_mod):
             assert tuple(P[name].bounds) == (lo, hi), name
     for name in SCENARIO_FIELDS:
         if name not in BOUNDS:
-            assert name == "anti_windup"
-    assert P.slow_r.allow_None
+            assert name in ("anti_windup", "reference_path")
+    assert P.slow_r.allow_None and P.fast_H.allow_None
     assert list(P.view.objects) == ["both", "fast", "slow"]
 
 
@@ -100,8 +100,10 @@ def _value_strategies():
     for name in SCENARIO_FIELDS:
         if name == "torque_limit":
             strat[name] = st.one_of(_floats(name), st.just(math.inf))
-        elif name == "slow_r":
+        elif name in ("slow_r", "fast_H"):
             strat[name] = st.one_of(st.none(), _floats(name))
+        elif name == "reference_path":
+            strat[name] = st.sampled_from(["pi", "ip"])
         elif name == "anti_windup":
             strat[name] = st.booleans()
         else:

@@ -206,3 +206,36 @@ def test_solve_indices_impossible_needs_negative_parameter():
 def test_solve_indices_rejects_non_positive_start(x0):
     with pytest.raises(ValueError, match="x0"):
         cdm.solve_indices(lambda v: np.array([1.0, v[0], v[1], 1.0]), x0, [2.5, 2.0])
+
+
+def test_coefficient_diagram_of_manabe_form_and_of_a_real_loop():
+    import twomass as tm
+
+    # Manabe's 4th-order standard form with τ = 3: a_i from γ's by hand (independent of cdm)
+    tau, g1, g2, g3 = 3.0, 2.5, 2.0, 2.0
+    a0 = 1.0
+    a1 = tau * a0
+    a2 = a1 ** 2 / (g1 * a0)
+    a3 = a2 ** 2 / (g2 * a1)
+    a4 = a3 ** 2 / (g3 * a2)
+    d = tm.cdm.coefficient_diagram([a4, a3, a2, a1, a0])
+    np.testing.assert_allclose(d.a, [a0, a1, a2, a3, a4], rtol=1e-14)
+    np.testing.assert_allclose(d.gamma, [2.5, 2.0, 2.0], rtol=1e-14)
+    np.testing.assert_allclose(d.gamma_star, [1 / 2.0, 1 / 2.5 + 1 / 2.0, 1 / 2.0], rtol=1e-14)
+    assert d.tau == pytest.approx(3.0, rel=1e-14)
+    assert list(d.order) == [0, 1, 2, 3, 4]
+    assert np.all(d.margin > 1.12)
+    # a real loop: coefficients are those of python-control's closed-loop denominator
+    scen = tm.Scenario()
+    loop = scen.loop()
+    den = np.poly(loop.poles)
+    dd = tm.cdm.coefficient_diagram(den)
+    np.testing.assert_allclose(dd.a / dd.a[0], den[::-1] / den[-1], rtol=1e-9)
+
+
+@pytest.mark.parametrize("coeffs, msg", [([1, -1, 1], "a_1"), ([1, 2, 0], "a_0"), ([1, 2], "degree 2")])
+def test_coefficient_diagram_rejects_unstable_or_short(coeffs, msg):
+    import twomass as tm
+
+    with pytest.raises(ValueError, match=msg):
+        tm.cdm.coefficient_diagram(coeffs)

@@ -14,6 +14,7 @@ Manabe's standard form has γ_1 = 2.5 and γ_2 = ... = γ_{n-1} = 2.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
@@ -27,6 +28,8 @@ __all__ = [
     "characteristic_polynomial",
     "stability_limits",
     "solve_indices",
+    "CoefficientDiagram",
+    "coefficient_diagram",
 ]
 
 
@@ -200,3 +203,69 @@ def solve_indices(coefficients: Callable[[np.ndarray], np.ndarray], x0, targets,
         raise ValueError(f"no positive solution for indices {targets.tolist()} (residual "
                          f"{np.max(np.abs(residual(sol.x))):.3g})")
     return np.exp(sol.x)
+
+
+@dataclass(frozen=True)
+class CoefficientDiagram:
+    """Data of Manabe's coefficient diagram of one polynomial.
+
+    Attributes
+    ----------
+    order : numpy.ndarray
+        i = 0 .. n.
+    a : numpy.ndarray
+        a_0 .. a_n (ascending powers), in the polynomial's units.
+    gamma : numpy.ndarray
+        γ_1 .. γ_{n-1} (eqs. 17-19, 32-35), at ``order[1:-1]``.
+    gamma_star : numpy.ndarray
+        Stability limits γ_1* .. γ_{n-1}* = 1/γ_{i+1} + 1/γ_{i-1}.
+    tau : float
+        Equivalent time constant a_1/a_0 (s; eqs. 16, 31).
+    """
+
+    order: np.ndarray = field(repr=False)
+    a: np.ndarray
+    gamma: np.ndarray
+    gamma_star: np.ndarray
+    tau: float
+
+    @property
+    def margin(self) -> np.ndarray:
+        """γ_i / γ_i*: above 1.12 at every i is Manabe's sufficient condition for stability.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
+        return self.gamma / self.gamma_star
+
+
+def coefficient_diagram(coeffs) -> CoefficientDiagram:
+    """Coefficients, stability indices and stability limits for a coefficient diagram.
+
+    Parameters
+    ----------
+    coeffs : array_like
+        ``[a_n, ..., a_0]``, highest power first, all positive (a polynomial with a
+        coefficient <= 0 has a root in the closed right half plane).
+
+    Returns
+    -------
+    CoefficientDiagram
+
+    Raises
+    ------
+    ValueError
+        If a coefficient is not positive, naming it.
+    """
+    a = _ascending(coeffs)
+    if a.size < 3:
+        raise ValueError("a coefficient diagram needs a polynomial of degree 2 or more")
+    bad = np.flatnonzero(a <= 0.0)
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"a_{i} = {a[i]:.4g} is not positive: the polynomial is unstable "
+                         "and has no coefficient diagram")
+    gamma = a[1:-1] ** 2 / (a[2:] * a[:-2])                       # eqs. (17)-(19)
+    return CoefficientDiagram(order=np.arange(a.size), a=a, gamma=gamma,
+                              gamma_star=stability_limits(gamma), tau=float(a[1] / a[0]))

@@ -189,6 +189,26 @@ class Dashboard(pn.viewable.Viewer):
             to_widget=lambda v: v is None)
         w["anti_windup"] = self._bind(pn.widgets.Checkbox(name="Anti-windup", value=s.anti_windup),
                                       "anti_windup", to_state=bool)
+        w["reference_path"] = self._bind(
+            pn.widgets.RadioButtonGroup(options={"PI": "pi", "I-P (no PI zero)": "ip"},
+                                        value=s.reference_path), "reference_path",
+            to_state=lambda v: v)
+        for name in ("gamma1", "gamma2", "gamma3"):
+            p = s.param[name]
+            w[name] = self._bind(pn.widgets.FloatInput(name=p.label, value=getattr(s, name),
+                                                       start=p.bounds[0], end=p.bounds[1],
+                                                       step=0.05, width=90), name)
+        self.H_slider = self._bind(
+            pn.widgets.FloatSlider(name="fast design H", start=1.05, end=4.0, step=0.01,
+                                   value=_clamp(s.fast_H or math.sqrt(5), 1.05, 4.0),
+                                   disabled=s.fast_H is None, width=290),
+            "fast_H", to_state=lambda v: None if self.H_auto.value else _clean(v),
+            to_widget=lambda v: None if v is None else _clamp(v, 1.05, 4.0))
+        self.H_auto = self._bind(
+            pn.widgets.Checkbox(name="H from the indices (Hori: 0.8√5 = 1.789)",
+                                value=s.fast_H is None), "fast_H",
+            to_state=lambda on: _PDEFAULT if on else _clean(self.H_slider.value),
+            to_widget=lambda v: v is None)
         for name in ("J_total", "K_s"):
             p = s.param[name]
             w[name] = self._bind(pn.widgets.FloatInput(name=p.label, value=getattr(s, name),
@@ -223,6 +243,7 @@ class Dashboard(pn.viewable.Viewer):
                     widget.value = value
             self.limit_slider.disabled = math.isinf(s.torque_limit)
             self.r_slider.disabled = s.slow_r is None
+            self.H_slider.disabled = s.fast_H is None
         finally:
             self._syncing = False
 
@@ -268,6 +289,8 @@ class Dashboard(pn.viewable.Viewer):
             w["t_end"],
             "### Observers", w["fast_cutoff_ratio"], self.r_default, self.r_slider,
             w["anti_windup"], w["sample_time"],
+            "### Design variants", pn.Row(w["gamma1"], w["gamma2"], w["gamma3"]),
+            self.H_auto, self.H_slider, w["reference_path"],
             width=320)
 
     def __panel__(self):

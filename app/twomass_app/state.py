@@ -22,6 +22,7 @@ _DEFAULT = tm.Scenario()
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
 QUERY_KEYS = FIELDS + ("view",)
 MAX_NOTICE_VALUE = 40
+NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
 
 def _number(name, label, doc, soft=None, step=None):
@@ -56,6 +57,15 @@ class DashboardState(param.Parameterized):
     anti_windup = param.Boolean(False, label="Anti-windup")
     sample_time = _number("sample_time", "Controller sample time", "0 = continuous",
                           soft=(0, 0.2), step=0.005)
+    fast_H = param.Number(None, allow_None=True, bounds=BOUNDS["fast_H"], softbounds=(1.05, 4),
+                          step=0.01, label="Fast design resonance ratio H",
+                          doc="None: from the indices (Hori's 0.8√5, eq. 20); √5 = Yuki")
+    gamma1 = _number("gamma1", "Target γ1", "Manabe: 2.5 (eqs. 17, 32)", soft=(1.5, 5), step=0.05)
+    gamma2 = _number("gamma2", "Target γ2", "Manabe: 2 (eqs. 18, 33)", soft=(1.5, 5), step=0.05)
+    gamma3 = _number("gamma3", "Target γ3", "Manabe: 2 (eqs. 19, 34)", soft=(1.5, 5), step=0.05)
+    reference_path = param.Selector(default="pi", objects=list(tm.scenario.REFERENCE_PATHS),
+                                    label="Reference path",
+                                    doc="pi: e = ω_ref − ω_M into Kp and KI; ip: ω_ref into KI only")
     view = param.Selector(default="both", objects=list(VIEWS), label="Show")
 
     def scenario(self, observer: str = "fast") -> tm.Scenario:
@@ -72,6 +82,8 @@ def _format(name, value) -> str:
         return "off"
     if name == "slow_r" and value is None:
         return "p"
+    if name == "fast_H" and value is None:
+        return "cdm"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -93,9 +105,10 @@ def _parse_value(state_cls, name, text):
     """Returns (value, note); value None with a note means: keep the default."""
     p = state_cls.param[name]
     t = text.strip()
-    if name == "view":
-        return (t, None) if t in VIEWS else (None, f"view={_shown(text)} is not one of "
-                                             f"{', '.join(VIEWS)}")
+    choices = {"view": VIEWS, **tm.scenario.CHOICES}.get(name)
+    if choices is not None:
+        return (t, None) if t in choices else (None, f"{name}={_shown(text)} is not one of "
+                                               f"{', '.join(choices)}")
     if name == "anti_windup":
         if t.lower() in ("true", "1", "yes", "on"):
             return True, None
@@ -105,7 +118,9 @@ def _parse_value(state_cls, name, text):
     if name == "torque_limit" and t.lower() in ("off", "inf", "none"):
         return math.inf, None
     if name == "slow_r" and t.lower() in ("p", "", "none", "default"):
-        return "p", None
+        return NONE, None
+    if name == "fast_H" and t.lower() in ("cdm", "", "none", "default"):
+        return NONE, None         # H from the indices
     try:
         v = float(t)
     except ValueError:
@@ -151,5 +166,5 @@ def parse_query(query) -> tuple[dict, list[str]]:
         if note:
             notices.append(note + ("" if value is not None else "; using the default"))
         if value is not None:
-            values[key] = None if value == "p" else value
+            values[key] = None if value is NONE else value
     return values, notices
