@@ -494,3 +494,19 @@ def test_hidden_tab_gets_current_data_when_opened(dash_mod, compute_mod):
     np.testing.assert_allclose(dash.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
     assert not np.allclose(want, before)
 
+
+
+def test_coefficient_diagram_sources(dash_mod):
+    dash = dash_mod.Dashboard()
+    dash.tabs["fast"].active = 3
+    for o in ("fast", "slow"):
+        f = dash.figs[o]
+        g = np.asarray(f.cdm["g_nominal"].data["g"])
+        np.testing.assert_allclose(g[:3], (2.5, 2.0, 2.0), rtol=1e-9)      # Manabe's form
+        scen = dash.state.scenario(o)
+        den = np.poly(scen.loop().poles)[::-1]                            # a_0 .. a_n
+        np.testing.assert_allclose(f.cdm["a_real"].data["a"], den / den[0], rtol=1e-7)
+        gs = np.asarray(f.cdm["g_real"].data["gs"])
+        gr = np.asarray(f.cdm["g_real"].data["g"])
+        inv = np.concatenate(([0.0], 1 / gr, [0.0]))
+        np.testing.assert_allclose(gs, inv[2:] + inv[:-2], rtol=1e-12)

@@ -28,6 +28,8 @@ class Results:
     verdict: dict = field(default_factory=dict)    # observer -> text
     marks: dict = field(default_factory=dict)      # omega_a, omega_r, torque_limit
     metrics: dict = field(default_factory=dict)    # observer -> metrics dict (incl. "pi")
+    cdm: dict = field(default_factory=dict)        # observer -> {"a_nominal": {...}, ...}
+    notes: dict = field(default_factory=dict)      # observer -> text about the plots
 
 
 def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
@@ -58,7 +60,17 @@ def _fmt(v):
     return f"{v:.5g}"
 
 
-def gains_table(observer: str, design, loop: tm.ClosedLoop) -> list[tuple[str, str, str]]:
+def _cdm(poly) -> tuple[dict, dict, str]:
+    """Coefficient-diagram columns (a_i / a_0; γ_i and γ_i*) of one polynomial, or a reason."""
+    try:
+        d = tm.cdm.coefficient_diagram(poly)
+    except ValueError as exc:
+        return {"i": [], "a": []}, {"i": [], "g": [], "gs": []}, str(exc)
+    return ({"i": d.order.tolist(), "a": (d.a / d.a[0]).tolist()},
+            {"i": d.order[1:-1].tolist(), "g": d.gamma.tolist(), "gs": d.gamma_star.tolist()}, "")
+
+
+def gains_table(observer: str, design, loop) -> list[tuple[str, str, str]]:
     """(quantity, value, equation) rows of the gains panel."""
     m = loop.margins()
     gm = "∞" if math.isinf(m.gain_margin) else f"{m.gain_margin:.4g} ({20 * math.log10(m.gain_margin):.3g} dB)"
@@ -76,9 +88,26 @@ def gains_table(observer: str, design, loop: tm.ClosedLoop) -> list[tuple[str, s
              ("KI", _fmt(design.KI), "eq. (26)" if observer == "fast" else "Kp ω_c, eq. (29)"),
              ("τ", _fmt(design.tau), "eq. (24)" if observer == "fast" else "eq. (36) / ω_a"),
              ("γ nominal", _fmt(design.gamma), "eqs. (17)-(19)" if observer == "fast" else "eqs. (32)-(35)"),
-             ("γ real loop", _fmt(loop.gamma), "model error, finite ω_o"),
+             ("γ real loop", _fmt(getattr(loop, "gamma", None)),
+              "model error, finite ω_o" if hasattr(loop, "gamma") else "sampled: no CDM form"),
              ("gain margin", gm, "real loop"), ("phase margin", pm, "real loop")]
     return rows
+
+
+def _loop(scenario, real=True):
+    """The continuous ClosedLoop, or the exact sampled-data loop when sample_time > 0."""
+    return tm.sampled.discrete_or_continuous(scenario, real=real)
+
+
+def _frequency_grid(scenario):
+    w = frequency_grid(scenario)
+    if scenario.sample_time > 0:     # the sampled response repeats above Nyquist: cut there
+        w = w[w < math.pi / scenario.sample_time]
+    return w
+
+
+def _s_poles(loop):
+    return loop.poles_s if hasattr(loop, "poles_s") else loop.poles
 
 
 def compute(state) -> Results:
@@ -86,17 +115,18 @@ def compute(state) -> Results:
     res = Results()
     scen = {o: state.scenario(o) for o in OBSERVERS + ("pi",)}
     base = scen["fast"]
-    w = frequency_grid(base)
+    w = _frequency_grid(base)
     real = base.real_plant()
     res.marks = {"omega_a": real.omega_a, "omega_r": real.omega_r,
                  "torque_limit": base.torque_limit}
-    pi_loop = scen["pi"].loop()
+    pi_loop = _loop(scen["pi"])
     pi_fr = pi_loop.frequency_response(w, ("ref_to_omega_L", "load_to_omega_L"))
     pi_sim = tm.simulate(scen["pi"])
     res.metrics["pi"] = pi_sim.metrics
+    sampled = base.sample_time > 0
     for o in OBSERVERS:
         s = scen[o]
-        loop = s.loop()
+        loop = _loop(s)
         fr = loop.frequency_response(w, ("plant_bare", "plant_observed", "ref_to_omega_L",
                                          "load_to_omega_L"))
         res.freq[o] = {
@@ -107,7 +137,15 @@ def compute(state) -> Results:
             "pi_ref_db": _db(pi_fr["ref_to_omega_L"]), "pi_load_db": _db(pi_fr["load_to_omega_L"]),
         }
         design = s.design()
-        res.poles[o] = {"nominal": _poles(s.loop(real=False).poles), "real": _poles(loop.poles)}
+        res.poles[o] = {"nominal": _poles(_s_poles(_loop(s, real=False))),
+                        "real": _poles(_s_poles(loop))}
+        a_nom, g_nom, _ = _cdm(design.characteristic_polynomial())
+        cont = s.loop() if sampled else loop      # CDM works on the continuous polynomial
+        a_real, g_real, why = _cdm(cont.characteristic_polynomial)
+        res.cdm[o] = {"a_nominal": a_nom, "g_nominal": g_nom, "a_real": a_real, "g_real": g_real}
+        res.notes[o] = ((f"sampled, T = {s.sample_time:g} s: Bode up to Nyquist π/T, poles as "
+                         "log(z)/T. " if sampled else "")
+                        + (f"Real loop: {why}" if why else ""))
         sim = tm.simulate(s)
         res.time[o] = {c: getattr(sim, c) for c in TIME_COLUMNS}
         res.time[o]["pi_omega_L"] = pi_sim.omega_L
@@ -115,8 +153,48 @@ def compute(state) -> Results:
         res.metrics[o] = sim.metrics
         res.gains[o] = gains_table(o, design, loop)
         stable_lin = loop.stable
-        worst = float(np.max(loop.poles.real))
+        worst = float(np.max(_s_poles(loop).real))
         nl = "stable" if sim.metrics["stable"] else "NOT stable (limit cycle or divergence)"
-        res.verdict[o] = (f"linear real loop {'stable' if stable_lin else 'UNSTABLE'} "
+        kind = "sampled real loop" if sampled else "linear real loop"
+        res.verdict[o] = (f"{kind} {'stable' if stable_lin else 'UNSTABLE'} "
                           f"(max Re = {worst:.3g}); nonlinear simulation {nl}")
     return res
+
+
+#: Variants compared side by side in the Variants tab: (label, changes to the state).
+VARIANTS = (
+    ("as set", {}),
+    ("Hori: H from the indices (0.8√5)", {"fast_H": None}),
+    ("Yuki: H = √5", {"fast_H": math.sqrt(5.0)}),
+    ("PI reference path", {"reference_path": "pi"}),
+    ("I-P reference path", {"reference_path": "ip"}),
+    ("anti-windup off", {"anti_windup": False}),
+    ("anti-windup on", {"anti_windup": True}),
+    ("Manabe indices (2.5, 2, 2)", {"gamma1": 2.5, "gamma2": 2.0, "gamma3": 2.0}),
+)
+VARIANT_METRICS = ("overshoot", "settling_time", "dip", "recovery_time", "iae", "stable")
+
+
+def variants(state) -> dict:
+    """Metrics of the variants of the current state, fast, slow and plain PI (one batch).
+
+    Returns columns for a table: ``variant``, then ``<observer>_<metric>`` as text.
+    """
+    base = {o: state.scenario(o) for o in ("fast", "slow", "pi")}
+    rows, scenarios = [], []
+    for label, changes in VARIANTS:
+        try:
+            cells = [base[o].replace(**changes) for o in ("fast", "slow", "pi")]
+        except ValueError:
+            continue
+        rows.append(label)
+        scenarios += cells
+    m = tm.simulate_batch(scenarios)
+    out = {"variant": rows}
+    for k, o in enumerate(("fast", "slow", "pi")):
+        for name in VARIANT_METRICS:
+            vals = m[name][k::3]
+            out[f"{o}_{name}"] = [("yes" if v else "NO") if name == "stable" else
+                                  (f"{v:.1%}" if name == "overshoot" else
+                                   ("∞" if math.isinf(v) else f"{v:.3g}")) for v in vals]
+    return out

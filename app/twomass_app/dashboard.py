@@ -252,7 +252,8 @@ class Dashboard(pn.viewable.Viewer):
         f = self.figs[o]
         groups = [("Time responses", [f.speed, f.torque]),
                   ("Frequency responses", [f.plant_mag, f.plant_phase, f.closed]),
-                  ("Poles", [f.pole_fig])]
+                  ("Poles", [f.pole_fig]),
+                  ("Coefficient diagram", [f.cdm_fig])]
         self.tabs[o] = pn.Tabs(*[(name, pn.Column(*[x for fig in figs for x in _with_legend(fig)],
                                                   sizing_mode="stretch_width"))
                                  for name, figs in groups], sizing_mode="stretch_width")
@@ -326,7 +327,8 @@ class Dashboard(pn.viewable.Viewer):
                 self._push()
                 for o in OBSERVERS:
                     self.gains_source[o].data = _gains_data(_gains_rows(
-                        res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o]))
+                        res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o],
+                        res.notes[o]))
             self._publish_url()
             self._render_notice()
 
@@ -398,7 +400,7 @@ def _log_formatter():
     return CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(3)")
 
 
-def _gains_rows(rows, metrics, pi_metrics, verdict) -> list[tuple[str, str, str]]:
+def _gains_rows(rows, metrics, pi_metrics, verdict, note="") -> list[tuple[str, str, str]]:
     """Gains rows plus the step-response metrics (PI baseline beside) and the verdict."""
     def m(d, k, fmt="{:.3g}"):
         v = d[k]
@@ -409,7 +411,8 @@ def _gains_rows(rows, metrics, pi_metrics, verdict) -> list[tuple[str, str, str]
          f"{m(pi_metrics, 'settling_time')} s"),
         ("load dip / recovery", f"{m(metrics, 'dip')} / {m(metrics, 'recovery_time')} s",
          f"PI: {m(pi_metrics, 'dip')} / {m(pi_metrics, 'recovery_time')} s"),
-        ("verdict", verdict.split(";")[0], verdict.split(";")[-1].strip())]
+        ("verdict", verdict.split(";")[0], verdict.split(";")[-1].strip())] + (
+        [("note", note, "")] if note else [])
 
 
 def _with_legend(fig):

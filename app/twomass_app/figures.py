@@ -13,7 +13,7 @@ COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467b
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 DAMPING = (0.2, 0.5, 0.7)
 #: Data groups, one per tab: time responses, frequency responses, poles.
-GROUPS = ("time", "freq", "poles")
+GROUPS = ("time", "freq", "poles", "cdm")
 
 
 def _range():
@@ -165,6 +165,25 @@ class ObserverFigures:
         self.torque.xaxis.axis_label = "t (s); red dashed: torque limit"
         _legend(self.torque)
 
+        # coefficient diagram (Manabe): a_i / a_0 and γ_i, γ_i* on one log axis, i falling
+        self.cdm = {k: ColumnDataSource(name=f"cdm_{k}_{o}", data={"i": [], k[0]: []} if k[0] == "a"
+                                        else {"i": [], "g": [], "gs": []})
+                    for k in ("a_nominal", "a_real", "g_nominal", "g_real")}
+        self.cdm_fig = _fig(f"{label}: coefficient diagram", y_axis_type="log", height=300,
+                            x_range=DataRange1d(flipped=True, syncable=False))
+        rs = []
+        for kind, dash, c in (("nominal", "solid", color), ("real", "dashed", "black")):
+            rs += [_line(self.cdm_fig, self.cdm[f"a_{kind}"], "i", "a", f"a_i/a_0 {kind}", c, dash),
+                   _line(self.cdm_fig, self.cdm[f"g_{kind}"], "i", "g", f"γ_i {kind}", COLORS["M"],
+                         dash),
+                   _line(self.cdm_fig, self.cdm[f"g_{kind}"], "i", "gs", f"γ_i* {kind}",
+                         COLORS["bare"], dash, 1)]
+            self.cdm_fig.scatter("i", "a", source=self.cdm[f"a_{kind}"], color=c, size=5)
+            self.cdm_fig.scatter("i", "g", source=self.cdm[f"g_{kind}"], color=COLORS["M"], size=5)
+        _hover(self.cdm_fig, rs, "i", "i")
+        self.cdm_fig.xaxis.axis_label = "i (coefficient of s^i); stable if γ_i > 1.12 γ_i*"
+        _legend(self.cdm_fig)
+
     def update(self, res, groups=GROUPS) -> None:
         """Assign new data of some groups (call inside ``pn.io.hold()``).
 
@@ -172,7 +191,7 @@ class ObserverFigures:
         ----------
         res : compute.Results
             The data.
-        groups : iterable of {"time", "freq", "poles"}
+        groups : iterable of {"time", "freq", "poles", "cdm"}
             What to push: the dashboard pushes hidden tabs' groups only once they are shown.
         """
         o = self.observer
@@ -190,6 +209,9 @@ class ObserverFigures:
         if "poles" in groups:
             self.pole_nom.data = res.poles[o]["nominal"]
             self.pole_real.data = res.poles[o]["real"]
+        if "cdm" in groups:
+            for k, src in self.cdm.items():
+                src.data = res.cdm[o][k]
 
 
 def _assign(source, data: dict) -> None:
