@@ -5,7 +5,7 @@ import panel as pn
 
 from twomass_app.dashboard import Dashboard, release_memory
 
-pn.extension(notifications=False)
+pn.extension("mathjax", notifications=False)   # the Theory tab's equations, served locally
 logging.getLogger("twomass.app").setLevel(logging.INFO)
 
 dashboard = Dashboard()

@@ -341,7 +341,7 @@ def test_report_holds_the_figures_with_the_computed_data(report, default_case):
         for n in (f"time_{o}", f"freq_{o}", f"poles_nominal_{o}", f"poles_real_{o}"):
             assert n in names, n
     figures = [m for m in models if m.get("name") == "Figure"]
-    assert len(figures) == 12                      # 6 per observer
+    assert len(figures) == 14                      # 7 per observer
     titles = {t["attributes"]["text"] for m in figures
               for t in [m["attributes"].get("title")] if isinstance(t, dict)}
     assert "fast observer: speeds" in titles and "slow observer: closed-loop poles" in titles

@@ -11,7 +11,9 @@ from bokeh.models import ColumnDataSource, CustomJS
 
 import twomass as tm
 
-from .compute import OBSERVERS, compute
+from . import exports, theory
+from .compute import OBSERVERS, VARIANT_METRICS, compute, variants
+from .robustness_view import RobustnessView
 from .figures import GROUPS, ObserverFigures, legend_html, shared_ranges
 from .state import FIELDS, QUERY_KEYS, DashboardState, parse_query, to_query
 
@@ -25,6 +27,7 @@ PRESETS = {
     "Nominal (no error, backlash, limit)": dict(err_JM=0.0, err_JL=0.0, err_Ks=0.0, backlash=0.0,
                                                 torque_limit=math.inf),
 }
+MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
 _PAPER = {k: getattr(tm.Scenario(), k) for k in ("err_JM", "err_JL", "err_Ks", "backlash",
                                                   "torque_limit")}
 
@@ -117,6 +120,14 @@ class Dashboard(pn.viewable.Viewer):
         self._has_data = False
         self._results = None
         self._pending = {o: set() for o in OBSERVERS}   # groups not yet sent (hidden tabs)
+        self.robustness = RobustnessView(self.state, self._load_cell)
+        self.variants_source = ColumnDataSource(name="variants", data=_variants_empty())
+        self._variants_dirty = True
+        self.theory_box = pn.Column(sizing_mode="stretch_width")
+        views = (self._compare(), self.robustness, self._variants_view(), self.theory_box,
+                 self._export_view())
+        self.main_tabs = pn.Tabs(*zip(MAIN_TABS, views), sizing_mode="stretch_width")
+        self.main_tabs.param.watch(self._on_main_tab, "active")
         self.state.param.watch(self._on_change, list(QUERY_KEYS))
         self.update()
 
@@ -294,14 +305,64 @@ class Dashboard(pn.viewable.Viewer):
             self.H_auto, self.H_slider, w["reference_path"],
             width=320)
 
+    def _compare(self):
+        return pn.Row(self.columns["fast"], self.columns["slow"], sizing_mode="stretch_width")
+
+    def _variants_view(self):
+        from bokeh.models import DataTable, TableColumn
+
+        cols = [TableColumn(field="variant", title="variant", width=220)]
+        for o in ("fast", "slow", "pi"):
+            cols += [TableColumn(field=f"{o}_{m}", title=f"{o}: {m.replace('_time', '')}",
+                                 width=80) for m in VARIANT_METRICS]
+        table = DataTable(source=self.variants_source, columns=cols, index_position=None,
+                          height=280, sizing_mode="stretch_width", sortable=False)
+        return pn.Column(pn.pane.Markdown(
+            "Each row changes one thing of the current settings (left panel) and runs the "
+            "nonlinear simulation for the fast observer, the slow observer and the plain PI "
+            "(no observer). Yuki's H = √5 applies to the fast design only; I-P feeds the "
+            "reference through the integrator only (no PI zero, less overshoot)."),
+            pn.pane.Bokeh(table, sizing_mode="stretch_width"), sizing_mode="stretch_width")
+
+    def _export_view(self):
+        return pn.Column(
+            pn.pane.Markdown("Download the current state's time responses, parameters, gains or "
+                             "a standalone HTML report (works offline). A parameter file can "
+                             "be loaded again here; bad values are reported like in a link."),
+            exports.export_buttons(lambda: self.state,
+                                   lambda: None if self.error else self._results),
+            pn.Row(pn.pane.Markdown("**Load parameters (JSON):**"),
+                   exports.import_widget(self.apply_values)),
+            sizing_mode="stretch_width")
+
+    def _on_main_tab(self, event):
+        name = MAIN_TABS[event.new]
+        if name == "Variants":
+            self._refresh_variants()
+        elif name == "Robustness map":
+            self.robustness.mark_point()
+        elif name == "Theory" and not self.theory_box.objects:
+            self.theory_box.objects = [theory.theory_panel()]
+
+    def _refresh_variants(self):
+        if self._variants_dirty and not self.error:
+            try:
+                self.variants_source.data = variants(self.state)
+            except ValueError as exc:
+                self._show([f"variants: {exc}"])
+            self._variants_dirty = False
+
+    def _load_cell(self, changes):
+        """A clicked robustness-map cell: load it and show it in the Compare tab."""
+        self.state.param.update(**changes)
+        self.main_tabs.active = 0
+
     def __panel__(self):
         header = pn.Row(pn.pane.Markdown("## twomass — fast vs slow disturbance observer",
                                          margin=(0, 10)),
                         self._widgets["view"], self.preset, self.copy,
                         sizing_mode="stretch_width")
-        body = pn.Row(self.controls(), pn.Row(self.columns["fast"], self.columns["slow"],
-                                              sizing_mode="stretch_width"),
-                      sizing_mode="stretch_width")
+        body = pn.Row(self.controls(), self.main_tabs, sizing_mode="stretch_width")
         return pn.Column(header, self.notice, body, sizing_mode="stretch_width")
 
     # -- updates ---------------------------------------------------------
@@ -329,6 +390,12 @@ class Dashboard(pn.viewable.Viewer):
                     self.gains_source[o].data = _gains_data(_gains_rows(
                         res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o],
                         res.notes[o]))
+            self._variants_dirty = True
+            active = MAIN_TABS[self.main_tabs.active]
+            if active == "Variants":
+                self._refresh_variants()
+            elif active == "Robustness map":
+                self.robustness.mark_point()
             self._publish_url()
             self._render_notice()
 
@@ -362,7 +429,11 @@ class Dashboard(pn.viewable.Viewer):
 
     def load_query(self, query) -> list[str]:
         """Apply a URL query field by field; returns (and shows) the notices."""
-        values, notices = parse_query(query)
+        return self.apply_values(*parse_query(query))
+
+    def apply_values(self, values: dict, notices: list) -> list[str]:
+        """Apply parsed values (a link, an imported file) with their notices; returns all notices."""
+        notices = list(notices)
         good, cross = resolve(values, {k: getattr(self.state, k) for k in FIELDS})
         changed = {k: v for k, v in good.items() if getattr(self.state, k) != v}
         if "view" in values:
@@ -420,6 +491,11 @@ def _with_legend(fig):
     if "<svg" not in legend:       # no named lines (the pole map keeps its Bokeh legend)
         return [fig]
     return [pn.pane.HTML(legend, margin=(0, 10, -6, 50)), fig]
+
+
+def _variants_empty() -> dict:
+    return {"variant": [], **{f"{o}_{m}": [] for o in ("fast", "slow", "pi")
+                              for m in VARIANT_METRICS}}
 
 
 def _gains_data(rows) -> dict:

@@ -343,6 +343,19 @@ def _metric_text(v) -> str:
     return str(v)
 
 
+def _legended(fig):
+    """The figure under its HTML legend (the dashboard draws legends outside the canvas)."""
+    from bokeh.layouts import column
+    from bokeh.models import Div
+
+    from .figures import legend_html
+
+    legend = legend_html(fig)
+    if "<svg" not in legend:
+        return fig
+    return column(Div(text=legend), fig, sizing_mode="stretch_width")
+
+
 def _report_figures(results: Results, observers):
     """Fresh figures (own ranges and sources) filled the way the dashboard fills its own.
 
@@ -362,7 +375,8 @@ def _report_figures(results: Results, observers):
     for o in observers:
         figs[o] = ObserverFigures(o, ranges)
         figs[o].update(compact)
-    plots = {o: {k: v for k, v in vars(f).items() if isinstance(v, Plot)} for o, f in figs.items()}
+    plots = {o: {k: _legended(v) for k, v in vars(f).items() if isinstance(v, Plot)}
+             for o, f in figs.items()}
     sections = []
     for name, heading, attrs in _SECTIONS:
         rows = [[plots[o][a] for o in observers if a in plots[o]] for a in attrs]
