@@ -136,6 +136,10 @@ def test_page_loads_clean_local_only_and_url_has_full_state(app_page, query_keys
             assert d[k] == "p"
         elif k == "anti_windup":
             assert d[k] == "false"
+        elif k == "fast_H":
+            assert d[k] == "cdm"
+        elif k == "reference_path":
+            assert d[k] == "pi"
         else:
             assert float(d[k]) == getattr(default, k), k
     _assert_page_matches(app_page, default.replace(observer="fast"), "time_fast")
@@ -256,4 +260,27 @@ def test_screenshot_of_default_page(app_page, query_keys):
     assert len(data) > 20_000
     if not DOCS_PICTURE.exists() and DOCS_PICTURE.parent.is_dir():
         shutil.copyfile(out, DOCS_PICTURE)
+    app_page.assert_clean()
+
+
+# -- issue 6 tabs ------------------------------------------------------------------------
+_IMAGE = """(name) => { const s = Bokeh.documents[0].get_model_by_name(name);
+  return !!(s && s.data.image && s.data.image.length === 1); }"""
+
+
+def test_robustness_map_computes_in_the_page_and_theory_renders(app_page, query_keys):
+    app_page.open(keys=query_keys)
+    p = app_page.page
+    p.locator(".bk-tab", has_text="Robustness map").first.click()
+    p.locator("select").filter(has_text="30").first.select_option("10")
+    p.get_by_role("button", name="Compute maps").click()
+    p.wait_for_function(_IMAGE, arg="robustness_fast", timeout=TIMEOUT_MS)
+    p.wait_for_function(_IMAGE, arg="robustness_slow", timeout=TIMEOUT_MS)
+    shape = p.evaluate("""() => { const im = Bokeh.documents[0].get_model_by_name('robustness_fast')
+        .data.image[0]; return [im.length !== undefined ? im.length : 0]; }""")
+    assert shape[0] in (10, 100)       # 10 x 10 cells (nested or flat)
+    p.locator(".bk-tab", has_text="Theory").first.click()
+    p.locator("mjx-container").nth(20).wait_for(state="attached", timeout=TIMEOUT_MS)
+    assert p.locator("mjx-container svg").count() > 20
+    assert p.locator('[data-mml-node="merror"]').count() == 0
     app_page.assert_clean()
