@@ -65,7 +65,7 @@ def main():
           "interleaved in each round")
     m = rob.robustness_map(base, n_ratio=n, n_error=n)
     ratios, errors = m.inertia_ratio, m.error
-    P, valid, _ = rob._parameter_rows(base, observers, "err_JL", ratios, errors)
+    P, valid, _ = rob._parameter_rows(base, observers, "err_JL", ratios, errors, rob.MAP_N_POINTS)
     rows = np.ascontiguousarray(P.reshape(-1, K.N_PARAMS))
     out = np.empty((rows.shape[0], K.N_METRICS))
 
@@ -75,7 +75,7 @@ def main():
 
     cases = {
         "map": lambda: rob.robustness_map(base, n_ratio=n, n_error=n),
-        "build": lambda: rob._parameter_rows(base, observers, "err_JL", ratios, errors),
+        "build": lambda: rob._parameter_rows(base, observers, "err_JL", ratios, errors, rob.MAP_N_POINTS),
         "kernel": lambda: rob._run(P, valid, None),
         "kernel1": lambda: K.batch_metrics(rows, out),
         "scen": scenarios,
@@ -101,15 +101,16 @@ def main():
     step = max(1, total // args.subset)
     subset = scs[::step][:args.subset]
     for s in subset[:3]:
-        tm.simulate(s)
-    t_sub, _ = median_time(lambda: [tm.simulate(s) for s in subset], max(3, repeat // 2))
+        tm.simulate(s, n_points=rob.MAP_N_POINTS)
+    t_sub, _ = median_time(lambda: [tm.simulate(s, n_points=rob.MAP_N_POINTS) for s in subset],
+                           max(3, repeat // 2))
     t_loop = t_sub / len(subset) * total
 
     print(f"\n# baselines, the same {total} scenarios")
-    print(f"{'Scenario objects + simulate_batch':<46}{t['batch']:>8.3f} s  "
+    print(f"{'Scenario objects + simulate_batch (2001 pts)':<46}{t['batch']:>8.3f} s  "
           f"(of which {t['scen']:.3f} s building the Scenario list)  "
           f"ratio / robustness_map = {t['batch'] / t_map:.2f}x")
-    print(f"{'Python loop of simulate() (extrapolated)':<46}{t_loop:>8.3f} s  "
+    print(f"{'loop of simulate(n_points=1001), extrapolated':<46}{t_loop:>8.3f} s  "
           f"({len(subset)} timed, every {step}th cell, {t_sub / len(subset) * 1e3:.3f} ms each)  "
           f"ratio / robustness_map = {t_loop / t_map:.1f}x")
     print(f"\nload average (1 min) at the end: {os.getloadavg()[0]:.2f}")

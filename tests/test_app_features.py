@@ -28,7 +28,7 @@ def test_robustness_cells_equal_simulate_and_a_click_loads_the_cell(dash):
     for i, j in ((0, 0), (4, 7), (9, 3)):
         scen = dash.state.scenario("slow").replace(inertia_ratio=float(m.inertia_ratio[j]),
                                                   err_Ks=float(m.error[i]))
-        want = tm.simulate(scen).metrics["overshoot"]
+        want = tm.simulate(scen, n_points=m.n_points).metrics["overshoot"]
         assert img[i, j] == (want if math.isfinite(want) else BEYOND)
 
     class Tap:

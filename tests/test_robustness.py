@@ -18,7 +18,7 @@ def assert_cell_equals_simulate(m: RobustnessMap, obs: str, i: int, j: int, base
     own = base.replace(observer=obs, inertia_ratio=float(m.inertia_ratio[j]),
                        **{m.error_axis: float(m.error[i])})
     assert m.scenario(obs, i, j) == own
-    ref = simulate(own).metrics
+    ref = simulate(own, n_points=m.n_points).metrics
     for name in METRIC_NAMES:
         got = m.metrics[obs][name][i, j]
         if name == "stable":
@@ -111,7 +111,7 @@ def test_parameter_rows_equal_params_of_every_cell():
     base = BASES["err_Ks"].replace(K_s=400.0)            # refined internal grid, varying steps
     ratios = np.geomspace(0.05, 20.0, 5)
     errors = np.linspace(-0.5, 0.5, 4)
-    P, valid, _ = rob._parameter_rows(base, ("fast", "slow", "pi"), "err_Ks", ratios, errors)
+    P, valid, _ = rob._parameter_rows(base, ("fast", "slow", "pi"), "err_Ks", ratios, errors, 2001)
     assert valid.all()
     steps = set()
     for i, e in enumerate(errors):
@@ -135,7 +135,7 @@ def test_shortcut_falls_back_when_params_depend_on_the_error(monkeypatch):
     base = Scenario()
     ratios = np.geomspace(0.05, 20.0, 3)
     errors = np.linspace(-0.5, 0.5, 5)
-    P, valid, _ = rob._parameter_rows(base, ("fast", "slow"), "err_JL", ratios, errors)
+    P, valid, _ = rob._parameter_rows(base, ("fast", "slow"), "err_JL", ratios, errors, 2001)
     assert valid.all()
     for i, e in enumerate(errors):
         for j, r in enumerate(ratios):
@@ -258,3 +258,12 @@ def test_bad_inputs_raise_naming_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=name):
         robustness_map(base, **kwargs)
 
+
+
+def test_n_points_sets_the_cells_simulation_grid():
+    base = Scenario()
+    m = robustness_map(base, n_ratio=2, n_error=2, observers="fast", n_points=2001)
+    assert m.n_points == 2001
+    assert_cell_equals_simulate(m, "fast", 1, 0, base)
+    with pytest.raises(ValueError, match="n_points"):
+        robustness_map(base, n_ratio=2, n_error=2, n_points=5)

@@ -15,7 +15,6 @@ the inertia ratio (``metrics[obs][name][i, j]`` is error ``error[i]`` at ratio
 """
 from __future__ import annotations
 
-import inspect
 import math
 import numbers
 from collections.abc import Callable
@@ -26,7 +25,7 @@ import numpy as np
 
 from . import _kernel as K
 from .scenario import BOUNDS, OBSERVERS, Scenario
-from .simulate import METRIC_NAMES, _params, _steps, simulate
+from .simulate import METRIC_NAMES, _check_n_points, _params, _steps
 
 __all__ = ["RobustnessMap", "robustness_map", "ERROR_AXES", "RATIO_RANGE", "ERROR_RANGE",
            "MAX_RUNS"]
@@ -53,8 +52,9 @@ N_CHUNKS = 8
 # down by another process on its core does not leave the other one idle at the chunk's end)
 _THREAD_ROWS = 8
 
-# output samples simulate() uses by default: the step count, hence the metrics, depend on it
-_N_POINTS = inspect.signature(simulate).parameters["n_points"].default
+#: Output samples per cell: half simulate()'s default (a 0.05 s grid on the 50 s case), which
+#: halves the kernel time; the kernel still subdivides to 1/4 rad of the fastest oscillation.
+MAP_N_POINTS = 1001
 
 # kernel columns that depend on the real plant (err_*) rather than on the nominal design
 _REAL_COLUMNS = (K.P_JM, K.P_JL, K.P_KS, K.P_NSTEP)
@@ -93,6 +93,9 @@ class RobustnessMap:
         then rejects the cell whatever its observer).
     invalid_reasons : tuple of str
         The distinct error messages behind the invalid cells (empty if none).
+    n_points : int
+        Output samples of every cell's simulation: a cell's metrics are
+        ``simulate(m.scenario(o, i, j), n_points=m.n_points).metrics``.
     """
 
     base: Scenario
@@ -103,6 +106,7 @@ class RobustnessMap:
     metrics: dict
     valid: np.ndarray
     invalid_reasons: tuple = ()
+    n_points: int = MAP_N_POINTS
 
     @property
     def shape(self) -> tuple:
@@ -168,7 +172,8 @@ class RobustnessMap:
 
 def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int = 50,
                    n_error: int = 50, observers=("fast", "slow"),
-                   progress: Callable[[float], object] | None = None) -> RobustnessMap:
+                   progress: Callable[[float], object] | None = None,
+                   n_points: int = MAP_N_POINTS) -> RobustnessMap:
     """Simulation metrics over inertia ratio × one model error, per observer.
 
     Parameters
@@ -189,6 +194,9 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
     progress : callable, optional
         Called as ``progress(done_fraction)`` (float in (0, 1], increasing)
         after each of ~8 chunks of simulations, the last time with 1.0.
+    n_points : int, optional
+        Output samples of each cell's simulation (11 .. 100001); a cell's metrics equal
+        ``simulate(m.scenario(...), n_points=n_points).metrics``.
 
     Returns
     -------
@@ -219,6 +227,7 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
     n_ratio = _check_n("n_ratio", n_ratio)
     n_error = _check_n("n_error", n_error)
     observers = _check_observers(observers)
+    n_points = _check_n_points(n_points)
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be a callable or None, got {type(progress).__name__}")
     n_obs = len(observers)
@@ -232,7 +241,7 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
     errors = np.linspace(*ERROR_RANGE, n_error)
     errors[0], errors[-1] = ERROR_RANGE
 
-    P, valid, reasons = _parameter_rows(base, observers, error_axis, ratios, errors)
+    P, valid, reasons = _parameter_rows(base, observers, error_axis, ratios, errors, n_points)
     out = _run(P, valid, progress)
 
     metrics = {}
@@ -250,7 +259,7 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
         a.flags.writeable = False
     return RobustnessMap(base=base, error_axis=error_axis, inertia_ratio=ratios, error=errors,
                          observers=observers, metrics=metrics, valid=valid,
-                         invalid_reasons=tuple(reasons))
+                         invalid_reasons=tuple(reasons), n_points=n_points)
 
 
 # ---------------------------------------------------------------- internals
@@ -294,12 +303,12 @@ def _check_observers(observers) -> tuple:
     return observers
 
 
-def _exact_row(s: Scenario) -> np.ndarray:
-    """The kernel row simulate_batch builds for s."""
-    return _params(s, _steps(s, _N_POINTS))
+def _exact_row(s: Scenario, n_points: int) -> np.ndarray:
+    """The kernel row simulate(s, n_points=n_points) builds."""
+    return _params(s, _steps(s, n_points))
 
 
-def _parameter_rows(base, observers, axis, ratios, errors):
+def _parameter_rows(base, observers, axis, ratios, errors, n_points):
     """Kernel rows P (n_error, n_ratio, n_obs, N_PARAMS), the valid grid and its reasons."""
     n_e, n_r, n_o = errors.size, ratios.size, len(observers)
     P = np.zeros((n_e, n_r, n_o, K.N_PARAMS))
@@ -319,7 +328,7 @@ def _parameter_rows(base, observers, axis, ratios, errors):
         for i, e in enumerate(errors):
             try:
                 c = s_j.replace(**{axis: float(e)})
-                n_steps = _steps(c, _N_POINTS)
+                n_steps = _steps(c, n_points)
             except ValueError as exc:             # e.g. too many steps for this real plant
                 reasons[str(exc)] = None
                 continue
@@ -336,14 +345,14 @@ def _parameter_rows(base, observers, axis, ratios, errors):
         if exact:
             for i in check_rows:
                 if valid[i, j] and any(
-                        not np.array_equal(P[i, j, k], _exact_row(cells[i, j].replace(observer=o)))
+                        not np.array_equal(P[i, j, k], _exact_row(cells[i, j].replace(observer=o), n_points))
                         for k, o in enumerate(observers)):
                     exact = False
                     break
     if not exact:
         for (i, j), c in cells.items():
             for k, o in enumerate(observers):
-                P[i, j, k] = _exact_row(c.replace(observer=o))
+                P[i, j, k] = _exact_row(c.replace(observer=o), n_points)
     return P, valid, list(reasons)
 
 
