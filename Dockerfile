@@ -16,6 +16,7 @@ WORKDIR /srv/twomass
 COPY pyproject.toml constraints.txt README.md ./
 COPY twomass ./twomass
 COPY app ./app
+COPY docs/errata.md ./docs/errata.md
 COPY deploy/serve.sh ./deploy/serve.sh
 # the project from its own pyproject with the tested constraints; kernels compiled at build time
 RUN python -m pip install -c constraints.txt . \
