@@ -6,6 +6,7 @@ Browser tests use plain ``playwright.sync_api`` with the Debian chromium at
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -65,14 +66,16 @@ def _stop(proc: subprocess.Popen) -> None:
         proc.wait(timeout=10)
 
 
-@pytest.fixture(scope="session")
-def app_server():
-    """``panel serve app/`` on a free loopback port; yields (base_url, log_path)."""
+@contextlib.contextmanager
+def serve_panel(target: str, path: str, prefix: str = "twomass_app_"):
+    """``panel serve <target>`` on a free loopback port until /<path> answers 200.
+
+    Yields (base_url, log_path); stops the server (process group) afterwards.
+    """
     port = _free_port()
     base = f"http://127.0.0.1:{port}"
-    log_dir = Path(tempfile.mkdtemp(prefix="twomass_app_"))
-    log_path = log_dir / "panel_serve.log"
-    cmd = [sys.executable, "-m", "panel", "serve", "app/", "--address", "127.0.0.1",
+    log_path = Path(tempfile.mkdtemp(prefix=prefix)) / "panel_serve.log"
+    cmd = [sys.executable, "-m", "panel", "serve", str(target), "--address", "127.0.0.1",
            "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"]
     with open(log_path, "wb") as log:
         proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT,
@@ -83,7 +86,7 @@ def app_server():
             if proc.poll() is not None:
                 pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
             try:
-                with urllib.request.urlopen(base + "/app", timeout=10) as r:
+                with urllib.request.urlopen(f"{base}/{path}", timeout=10) as r:
                     if r.status == 200:
                         break
             except (urllib.error.URLError, ConnectionError, OSError):
@@ -95,6 +98,13 @@ def app_server():
         yield base, log_path
     finally:
         _stop(proc)
+
+
+@pytest.fixture(scope="session")
+def app_server():
+    """``panel serve app/`` on a free loopback port; yields (base_url, log_path)."""
+    with serve_panel("app/", "app") as served:
+        yield served
 
 
 @pytest.fixture(scope="session")

@@ -9,17 +9,12 @@ from __future__ import annotations
 import importlib
 import math
 import re
-import subprocess
-import sys
-import tempfile
 import time
-import urllib.error
-import urllib.request
 from pathlib import Path
 from urllib.parse import urlparse
 
 import pytest
-from conftest import REPO_ROOT, SERVER_TIMEOUT, _free_port, _stop
+from conftest import REPO_ROOT
 
 import twomass as tm
 
@@ -157,31 +152,10 @@ def test_theory_panel_builds_with_the_errata_and_table(th):
 @pytest.fixture(scope="module")
 def theory_server():
     """``panel serve tests/apps/theory_app.py`` on a free loopback port."""
-    port = _free_port()
-    base = f"http://127.0.0.1:{port}"
-    log_path = Path(tempfile.mkdtemp(prefix="twomass_theory_")) / "panel_serve.log"
-    cmd = [sys.executable, "-m", "panel", "serve", str(THEORY_APP), "--address", "127.0.0.1",
-           "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"]
-    with open(log_path, "wb") as log:
-        proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
-    try:
-        deadline = time.monotonic() + SERVER_TIMEOUT
-        while True:
-            if proc.poll() is not None:
-                pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
-            try:
-                with urllib.request.urlopen(base + "/theory_app", timeout=10) as r:
-                    if r.status == 200:
-                        break
-            except (urllib.error.URLError, ConnectionError, OSError):
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"panel serve did not answer:\n{log_path.read_text()}")
-            time.sleep(0.3)
-        yield base, log_path
-    finally:
-        _stop(proc)
+    from conftest import serve_panel
+
+    with serve_panel(THEORY_APP, "theory_app", prefix="twomass_theory_") as served:
+        yield served
 
 
 def _expected_math(th) -> int:
