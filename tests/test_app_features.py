@@ -53,7 +53,7 @@ def test_variants_table_rows_are_the_simulations_of_each_variant(dash):
     ip = tm.simulate(dash.state.scenario("slow").replace(reference_path="ip"))
     assert data["slow_overshoot"][k] == f"{ip.metrics['overshoot']:.1%}"
     dash.state.err_JL = -0.2                              # recomputed while the tab is open
-    k = data = dash.variants_source.data
+    data = dash.variants_source.data
     k = data["variant"].index("as set")
     now = tm.simulate(dash.state.scenario("fast"))
     assert data["fast_overshoot"][k] == f"{now.metrics['overshoot']:.1%}"

@@ -59,14 +59,11 @@ import scipy.linalg
 from scipy.optimize import brentq
 
 from ._validate import check_finite, check_positive
-from .loops import LOOP_NAMES, Margins
+from .loops import LOOP_NAMES, REFERENCE_PATHS, Margins, setpoint_weight
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
 __all__ = ["SampledLoop", "sampled_loop", "discrete_or_continuous", "REFERENCE_PATHS"]
-
-#: Reference paths: PI (Kp on the error) and I-P (Kp on the measurement only).
-REFERENCE_PATHS = ("pi", "ip")
 
 
 def _zoh_plant(plant: TwoMassPlant, T: float):
@@ -140,9 +137,7 @@ class SampledLoop:
         object.__setattr__(self, "sample_time", T)
         check_finite("Kp", self.Kp)
         check_finite("KI", self.KI)
-        if self.reference_path not in REFERENCE_PATHS:
-            raise ValueError(f"reference_path must be one of {REFERENCE_PATHS}, "
-                             f"got {self.reference_path!r}")
+        beta = setpoint_weight(self.reference_path)     # validates; 1 for PI, 0 for I-P
         obs = self.observer
         a, b, Jn, wo = obs.input_gain, obs.feedback_gain, obs.J_n, obs.omega_o
         with_z = b != 0.0
@@ -150,7 +145,7 @@ class SampledLoop:
             raise ValueError("a sampled observer needs a finite cut-off omega_o "
                              "(the ideal observer has no sampled form)")
         Kp, KI = float(self.Kp), float(self.KI)
-        Kr = Kp if self.reference_path == "pi" else 0.0   # Kp on ω_ref (PI) or not (I-P)
+        Kr = beta * Kp                                  # Kp on β ω_ref (loops.setpoint_weight)
         Pm1, G_M, G_L = _zoh_plant(self.plant, T)
         # observer: e^{-ω_o T} - 1 and 1 - e^{-ω_o T} (exact ZOH of the filter, via expm1)
         ez_m1 = math.expm1(-wo * T) if with_z else 0.0

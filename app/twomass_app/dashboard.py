@@ -336,7 +336,11 @@ class Dashboard(pn.viewable.Viewer):
             sizing_mode="stretch_width")
 
     def _on_main_tab(self, event):
-        name = MAIN_TABS[event.new]
+        self._refresh_main_tab()
+
+    def _refresh_main_tab(self):
+        """Bring the open top-level tab up to date (the others wait until they are opened)."""
+        name = MAIN_TABS[self.main_tabs.active]
         if name == "Variants":
             self._refresh_variants()
         elif name == "Robustness map":
@@ -391,11 +395,7 @@ class Dashboard(pn.viewable.Viewer):
                         res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o],
                         res.notes[o]))
             self._variants_dirty = True
-            active = MAIN_TABS[self.main_tabs.active]
-            if active == "Variants":
-                self._refresh_variants()
-            elif active == "Robustness map":
-                self.robustness.mark_point()
+            self._refresh_main_tab()
             self._publish_url()
             self._render_notice()
 
