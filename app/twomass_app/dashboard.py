@@ -113,19 +113,20 @@ class Dashboard(pn.viewable.Viewer):
         self.copy = pn.widgets.Button(name="Copy link", button_type="primary", width=110)
         self.copy.js_on_click(code=_COPY_JS)
         self._widgets = self._make_widgets()
-        self.tabs = {}
+        self.tabs, self.group_box = {}, {}
         self.columns = {o: self._column(o) for o in OBSERVERS}
         self.tabs["fast"].jslink(self.tabs["slow"], active="active", bidirectional=True)
         self._page_loaded = False
         self._has_data = False
         self._results = None
         self._pending = {o: set() for o in OBSERVERS}   # groups not yet sent (hidden tabs)
-        self.robustness = RobustnessView(self.state, self._load_cell)
+        self._robustness = None
         self.variants_source = ColumnDataSource(name="variants", data=_variants_empty())
         self._variants_dirty = True
-        self.theory_box = pn.Column(sizing_mode="stretch_width")
-        views = (self._compare(), self.robustness, self._variants_view(), self.theory_box,
-                 self._export_view())
+        # the other top-level tabs are built when first opened (a small first document)
+        self.tab_box = {name: pn.Column(sizing_mode="stretch_width") for name in MAIN_TABS[1:]}
+        self.theory_box = self.tab_box["Theory"]
+        views = [self._compare()] + [self.tab_box[name] for name in MAIN_TABS[1:]]
         self.main_tabs = pn.Tabs(*zip(MAIN_TABS, views), sizing_mode="stretch_width")
         self.main_tabs.param.watch(self._on_main_tab, "active")
         self.state.param.watch(self._on_change, list(QUERY_KEYS))
@@ -260,16 +261,19 @@ class Dashboard(pn.viewable.Viewer):
 
     # -- layout ----------------------------------------------------------
     def _column(self, o):
-        f = self.figs[o]
-        groups = [("Time responses", [f.speed, f.torque]),
-                  ("Frequency responses", [f.plant_mag, f.plant_phase, f.closed]),
-                  ("Poles", [f.pole_fig]),
-                  ("Coefficient diagram", [f.cdm_fig])]
-        self.tabs[o] = pn.Tabs(*[(name, pn.Column(*[x for fig in figs for x in _with_legend(fig)],
-                                                  sizing_mode="stretch_width"))
-                                 for name, figs in groups], sizing_mode="stretch_width")
+        names = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
+        self.group_box[o] = {g: pn.Column(sizing_mode="stretch_width") for g in GROUPS}
+        self.tabs[o] = pn.Tabs(*[(name, self.group_box[o][g]) for name, g in zip(names, GROUPS)],
+                               sizing_mode="stretch_width")
         self.tabs[o].param.watch(self._on_tab, "active")
+        self._show_group(o, "time")
         return pn.Column(self.gains[o], self.tabs[o], sizing_mode="stretch_width")
+
+    def _show_group(self, o, group):
+        """Put a group's figures into its tab (built on first show: a small first document)."""
+        box = self.group_box[o][group]
+        if not box.objects:
+            box.objects = [x for fig in self.figs[o].figures(group) for x in _with_legend(fig)]
 
     def _on_tab(self, event):
         """Both columns show the same tab; its data is sent now if it changed while hidden."""
@@ -287,6 +291,8 @@ class Dashboard(pn.viewable.Viewer):
             if self.state.view in ("both", o):
                 shown.add(GROUPS[self.tabs[o].active])
             groups = self._pending[o] & shown
+            for g in groups:
+                self._show_group(o, g)
             if groups:
                 self.figs[o].update(self._results, groups)
                 self._pending[o] -= groups
@@ -341,12 +347,27 @@ class Dashboard(pn.viewable.Viewer):
     def _refresh_main_tab(self):
         """Bring the open top-level tab up to date (the others wait until they are opened)."""
         name = MAIN_TABS[self.main_tabs.active]
+        if name == "Compare":
+            return
+        box = self.tab_box[name]
+        if not box.objects:
+            box.objects = [self._tab_builders[name]()]
         if name == "Variants":
             self._refresh_variants()
         elif name == "Robustness map":
             self.robustness.mark_point()
-        elif name == "Theory" and not self.theory_box.objects:
-            self.theory_box.objects = [theory.theory_panel()]
+
+    @property
+    def _tab_builders(self):
+        return {"Robustness map": lambda: self.robustness, "Variants": self._variants_view,
+                "Theory": theory.theory_panel, "Export / import": self._export_view}
+
+    @property
+    def robustness(self) -> RobustnessView:
+        """The robustness-map view (built on first use)."""
+        if self._robustness is None:
+            self._robustness = RobustnessView(self.state, self._load_cell)
+        return self._robustness
 
     def _refresh_variants(self):
         if self._variants_dirty and not self.error:

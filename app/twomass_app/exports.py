@@ -362,8 +362,6 @@ def _report_figures(results: Results, observers):
     Returns ``[(section, heading, rows of figures)]``: one row per kind of plot, one figure
     per observer; plots that ObserverFigures gains later land in a last "More plots" section.
     """
-    from bokeh.models import Plot
-
     from .figures import ObserverFigures, shared_ranges
 
     # float32 time data: the plots do not need more, and the report is ~200 kB smaller
@@ -375,7 +373,7 @@ def _report_figures(results: Results, observers):
     for o in observers:
         figs[o] = ObserverFigures(o, ranges)
         figs[o].update(compact)
-    plots = {o: {k: _legended(v) for k, v in vars(f).items() if isinstance(v, Plot)}
+    plots = {o: {k: _legended(getattr(f, k)) for k in ObserverFigures.FIGURES}
              for o, f in figs.items()}
     sections = []
     for name, heading, attrs in _SECTIONS:
