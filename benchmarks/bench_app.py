@@ -70,10 +70,11 @@ def server_side(changes):
     return statistics.median(times)
 
 
-_STAMP = """(names) => { window.__stamp = names.map(n =>
-    Bokeh.documents[0].get_model_by_name(n).data); }"""
-_CHANGED = """(names) => names.every((n, k) =>
-    Bokeh.documents[0].get_model_by_name(n).data !== window.__stamp[k])"""
+# a closed tab's sources join the document when the tab is first opened
+_STAMP = """(names) => { window.__stamp = names.map(n => {
+    const m = Bokeh.documents[0].get_model_by_name(n); return m ? m.data : null; }); }"""
+_CHANGED = """(names) => names.every((n, k) => {
+    const m = Bokeh.documents[0].get_model_by_name(n); return m && m.data !== window.__stamp[k]; })"""
 _PAINTED = "() => new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)))"
 
 
