@@ -2,8 +2,10 @@
 import logging
 
 import panel as pn
+from bokeh.models import CustomJS
 
 from twomass_app.dashboard import Dashboard, release_memory
+from twomass_app.figures import PAINT_SHIMS_JS
 
 pn.extension("mathjax", notifications=False)   # the Theory tab's equations, served locally
 logging.getLogger("twomass.app").setLevel(logging.INFO)
@@ -12,5 +14,6 @@ dashboard = Dashboard()
 if pn.state.session_args:
     dashboard.load_query(pn.state.session_args)
 pn.state.onload(dashboard.page_loaded)
+pn.state.curdoc.js_on_event("document_ready", CustomJS(code=PAINT_SHIMS_JS))
 pn.state.on_session_destroyed(release_memory)
 dashboard.servable(title="twomass: fast vs slow disturbance observer")

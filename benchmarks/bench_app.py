@@ -8,7 +8,9 @@ slider-change -> all-plots-updated latency of the dashboard next to the same fig
 trivial one-slider-one-line Panel app (benchmarks/trivial_app.py) served in the same run.
 "Updated" means: every source of the plots and tables on screen holds new data and the next
 frame has been painted. The dashboard sends a closed tab's data when the tab is opened, so the
-tab-switch latency after a change is measured too.
+tab-switch latency after a change is measured too. Panel waits 50 ms (``_debounce``) before it
+handles a change of a widget; the dashboard sets that to 0 (SERVER_DEBOUNCE_MS), so the trivial
+app is measured both with Panel's defaults and with the same setting (``?debounce=0``).
 """
 from __future__ import annotations
 
@@ -127,6 +129,7 @@ def main():
         trivial = ROOT / "benchmarks" / "trivial_app.py"
         with serve(trivial, "trivial_app") as url:
             t_triv, _ = browser_latency(page, url, ["trivial"], args.changes)
+            t_triv0, _ = browser_latency(page, url + "?debounce=0", ["trivial"], args.changes)
         with serve(ROOT / "app", "app") as url:
             t_app, t_tab = browser_latency(page, url, ["time_fast", "time_slow", "gains_fast",
                                                        "gains_slow"], args.changes,
@@ -134,10 +137,12 @@ def main():
         browser.close()
     print(f"browser key press -> all plots on screen updated and painted, median of "
           f"{args.changes}:\n"
-          f"  trivial app                     {t_triv * 1e3:5.0f} ms\n"
-          f"  twomass dashboard               {t_app * 1e3:5.0f} ms   ratio "
+          f"  trivial app (Panel's defaults)      {t_triv * 1e3:5.0f} ms\n"
+          f"  twomass dashboard                   {t_app * 1e3:5.0f} ms   ratio "
           f"{t_app / t_triv:.2f}x (target <= 1.5x)\n"
-          f"  then opening the frequency tab  {t_tab * 1e3:5.0f} ms (its data is sent on opening)")
+          f"  trivial app, no server debounce     {t_triv0 * 1e3:5.0f} ms   (like for like: the "
+          f"dashboard handles changes at once; ratio {t_app / t_triv0:.2f}x)\n"
+          f"  then opening the frequency tab      {t_tab * 1e3:5.0f} ms (its data is sent on opening)")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""Baseline for bench_app.py: one slider, one line (the floor of any Panel update latency)."""
+"""Baseline for bench_app.py: one slider, one line (the floor of any Panel update latency).
+
+Panel's defaults; ``?debounce=0`` makes the server handle the change at once, as the
+dashboard does.
+"""
 import numpy as np
 import panel as pn
 from bokeh.models import ColumnDataSource
@@ -10,5 +14,7 @@ src = ColumnDataSource(name="trivial", data={"x": x, "y": np.sin(x)})
 fig = figure(height=300, sizing_mode="stretch_width")
 fig.line("x", "y", source=src)
 slider = pn.widgets.FloatSlider(name="a", start=0, end=1, step=0.01, value=0.2)
+if "debounce" in pn.state.session_args:     # ?debounce=0: the dashboard's setting
+    slider._debounce = int(pn.state.session_args["debounce"][0])
 slider.param.watch(lambda e: src.data.update(y=np.sin(x * (1 + e.new))), "value")
 pn.Column(slider, pn.pane.Bokeh(fig)).servable()

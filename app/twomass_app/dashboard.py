@@ -27,6 +27,8 @@ PRESETS = {
     "Nominal (no error, backlash, limit)": dict(err_JM=0.0, err_JL=0.0, err_Ks=0.0, backlash=0.0,
                                                 torque_limit=math.inf),
 }
+#: ms Panel waits before handling a widget change from the browser (Panel's default: 50)
+SERVER_DEBOUNCE_MS = 0
 MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
 _PAPER = {k: getattr(tm.Scenario(), k) for k in ("err_JM", "err_JL", "err_Ks", "backlash",
                                                   "torque_limit")}
@@ -148,6 +150,10 @@ class Dashboard(pn.viewable.Viewer):
                 value = to_state(event.new)
                 if value is not None:
                     self._set(name, value)
+        # Panel waits 50 ms (Syncable._debounce) before it handles a browser change; an
+        # update costs ~5 ms here, so handle it at once (measured: key press -> painted
+        # 134 -> 98 ms). Changes that arrive while one is handled are still merged.
+        widget._debounce = SERVER_DEBOUNCE_MS
         widget.param.watch(changed, "value")
         self._bindings.append((widget, name, to_widget))
         return widget
