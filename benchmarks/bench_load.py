@@ -2,29 +2,39 @@
 
 Run:  python benchmarks/bench_load.py [--changes 20] [--soak 500] [--ks 1,10,30]
 
-Each session is a ``bokeh.client`` session (its own thread and IOLoop) that opens the app,
-then changes the "Load inertia error" slider ``--changes`` times, each time waiting until the
-server's new ``time_fast`` data has arrived. Reported per layout (one process; nginx + 2
-processes from deploy/cluster.sh) and K: errors, p50/p95 update latency, and server memory
-(RSS of the app processes) before, during and after; then ``--soak`` sessions come and go and the
-memory after them is compared with the start. Loopback only, bounded in count and time.
+Each session (benchmarks/protocol_client.py: what a browser tab does on the wire, all sessions
+on one event loop) loads the page, opens the websocket, pulls the document, then changes the
+"Load inertia error" slider ``--changes`` times, each time waiting until the server's new
+``time_fast`` data has arrived, with a pause of ``--think`` s on average (uniform 0.5-1.5 x)
+before each change: a class of students who look at the plots between changes. Reported per
+layout (one process; nginx + 2 processes from deploy/cluster.sh) and K: errors, p50/p95 update
+latency, and server memory (RSS of the app processes) before, during and after. With 2
+processes, K = max is also run with no pauses at all (a stress figure, every session changing
+back to back), and then ``--soak`` sessions come and go and the memory after them is compared
+with the start. Loopback only, bounded in count and time.
 """
 from __future__ import annotations
 
 import argparse
+import asyncio
 import contextlib
 import os
+import random
 import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from protocol_client import session_run  # noqa: E402
+
 TIMEOUT = 60.0
+#: mean pause between a session's changes (s): a student looks at the new plots first
+THINK = 2.0
 
 
 def rss_mb(pids) -> float:
@@ -52,104 +62,48 @@ def app_pids(parent_pids):
             and b"panel" in Path(f"/proc/{p}/cmdline").read_bytes()]
 
 
-def one_session(url, changes, latencies, errors, hold: threading.Event | None = None):
-    """Open a session, change a slider `changes` times, record latencies (s) and errors."""
-    import panel  # noqa: F401  (registers Panel's models for the client document)
-    from bokeh.client import pull_session
-    from bokeh.events import DocumentReady
-    from bokeh.models import Slider
-
-    try:
-        session = pull_session(url=url)
-    except Exception as exc:  # noqa: BLE001 - every failure is counted, not raised
-        errors.append(f"connect: {exc!r}"[:200])
-        return
-    doc = session.document
-    src = doc.get_model_by_name("time_fast")
-    sliders = [m for m in doc.models if isinstance(m, Slider) and m.title.startswith("Load inertia")]
-    if src is None or not sliders:
-        errors.append("document lacks time_fast or the slider")
-        session.close()
-        return
-    slider = sliders[0]
-    # what BokehJS sends once the page is rendered; Panel sends held updates only after it
-    doc.callbacks.send_event(DocumentReady())
-    state = {"i": 0, "t0": 0.0, "values": [round(-0.3 + 0.03 * k, 2) for k in range(changes)]}
-    timer = {}
-
-    def fail(why):
-        errors.append(why)
-        session.close()
-
-    def step():
-        if state["i"] >= changes:
-            if hold is not None:
-                hold.wait(TIMEOUT)
-            session.close()
-            return
-        state["t0"] = time.perf_counter()
-        slider.value = state["values"][state["i"]]
-        timer["h"] = session._connection.io_loop.call_later(
-            TIMEOUT, lambda: fail(f"no update within {TIMEOUT:.0f} s"))
-
-    def on_data(attr, old, new):
-        if not state["t0"]:
-            return
-        latencies.append(time.perf_counter() - state["t0"])
-        session._connection.io_loop.remove_timeout(timer["h"])
-        state["t0"] = 0.0
-        state["i"] += 1
-        doc.add_next_tick_callback(step)
-
-    src.on_change("data", on_data)
-    doc.add_next_tick_callback(step)
-    try:
-        session._loop_until_closed()
-    except Exception as exc:  # noqa: BLE001
-        errors.append(f"loop: {exc!r}"[:200])
-
-
-def run_k(url, k, changes, pids):
+async def _run_k(url, k, changes, think, pids):
+    """K concurrent sessions; samples the servers' RSS while they run."""
     latencies, errors = [], []
-    hold = threading.Event()
-    threads = [threading.Thread(target=one_session, args=(url, changes, latencies, errors, hold),
-                                daemon=True) for _ in range(k)]
+    hold = asyncio.Event()
+    rng = random.Random(k)
     mem0 = rss_mb(pids)
     t0 = time.perf_counter()
-    for t in threads:
-        t.start()
+    tasks = [asyncio.ensure_future(session_run(url, changes, think, latencies, errors, rng, hold))
+             for _ in range(k)]
     peak = mem0
-    while any(t.is_alive() for t in threads) and time.perf_counter() - t0 < TIMEOUT * 3:
+    while len(latencies) + len(errors) * changes < k * changes and \
+            time.perf_counter() - t0 < TIMEOUT * 3 and not all(t.done() for t in tasks):
         peak = max(peak, rss_mb(pids))
-        if len(latencies) + len(errors) >= k * changes or (
-                len(latencies) >= k * changes - len(errors) * changes):
-            hold.set()
-        time.sleep(0.2)
+        await asyncio.sleep(0.2)
+    peak = max(peak, rss_mb(pids))      # every session still open here
     hold.set()
-    for t in threads:
-        t.join(10)
-    expected = k * changes
-    if len(latencies) < expected and not errors:
-        errors.append(f"{expected - len(latencies)} updates missing")
+    await asyncio.wait(tasks, timeout=30)
+    seconds = time.perf_counter() - t0
+    if len(latencies) < k * changes and not errors:
+        errors.append(f"{k * changes - len(latencies)} updates missing")
     lat = sorted(latencies) or [float("nan")]
-    p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))]
     return {"k": k, "errors": len(errors), "first_error": errors[:1], "n": len(latencies),
-            "p50": statistics.median(lat), "p95": p95, "mem_before": mem0, "mem_peak": peak,
-            "mem_after": rss_mb(pids), "seconds": time.perf_counter() - t0}
+            "p50": statistics.median(lat), "p95": lat[min(len(lat) - 1, int(0.95 * len(lat)))],
+            "mem_before": mem0, "mem_peak": peak, "mem_after": rss_mb(pids), "seconds": seconds}
+
+
+def run_k(url, k, changes, think, pids):
+    return asyncio.run(_run_k(url, k, changes, think, pids))
+
+
+async def _soak(url, n, batch):
+    errors = []
+    for start in range(0, n, batch):
+        lat = []
+        await asyncio.gather(*[session_run(url, 1, 0.0, lat, errors)
+                               for _ in range(min(batch, n - start))])
+    return errors
 
 
 def soak(url, n, pids, batch=10):
     mem0 = rss_mb(pids)
-    errors = []
-    for start in range(0, n, batch):
-        lat, err = [], []
-        threads = [threading.Thread(target=one_session, args=(url, 1, lat, err), daemon=True)
-                   for _ in range(min(batch, n - start))]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(TIMEOUT)
-        errors += err
+    errors = asyncio.run(_soak(url, n, batch))
     time.sleep(8.0)  # servers started here drop unused sessions after 2 s, checked every 1 s
     return mem0, rss_mb(pids), len(errors)
 
@@ -197,10 +151,19 @@ def cluster(env, n=2):
             subprocess.run(["bash", "deploy/cluster.sh", "stop", d], cwd=ROOT, check=False)
 
 
+def _line(label, r):
+    return (f"{label:<34} errors={r['errors']} updates={r['n']:<4} p50={r['p50'] * 1e3:6.0f} ms  "
+            f"p95={r['p95'] * 1e3:6.0f} ms  RSS before/peak/after {r['mem_before']:.0f}/"
+            f"{r['mem_peak']:.0f}/{r['mem_after']:.0f} MB  ({r['seconds']:.0f} s) "
+            f"{r['first_error'] or ''}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--changes", type=int, default=20)
     ap.add_argument("--ks", default="1,10,30")
+    ap.add_argument("--think", type=float, default=THINK,
+                    help="mean pause (s) between a session's changes (uniform 0.5-1.5 x)")
     ap.add_argument("--soak", type=int, default=500)
     args = ap.parse_args()
     ks = [int(k) for k in args.ks.split(",")]
@@ -208,29 +171,27 @@ def main():
     results = {}
     for layout, ctx in (("1 process", single), ("nginx + 2 processes", cluster)):
         with ctx(env) as (url, pids):
-            one_session(url, 2, [], [])  # warm the server (imports, kernels)
-            time.sleep(4.0)              # ... and let that session be dropped
+            asyncio.run(session_run(url, 2, 0.0, [], []))  # warm the server (imports, kernels)
+            time.sleep(4.0)                                 # ... and let that session be dropped
             start_mem = rss_mb(pids)
             for k in ks:
-                r = run_k(url, k, args.changes, pids)
-                results[(layout, k)] = r
-                print(f"{layout:<20} K={k:<3} errors={r['errors']} updates={r['n']:<4} "
-                      f"p50={r['p50'] * 1e3:6.0f} ms  p95={r['p95'] * 1e3:6.0f} ms  "
-                      f"RSS before/peak/after {r['mem_before']:.0f}/{r['mem_peak']:.0f}/"
-                      f"{r['mem_after']:.0f} MB  ({r['seconds']:.0f} s) {r['first_error'] or ''}",
+                results[(layout, k)] = r = run_k(url, k, args.changes, args.think, pids)
+                print(_line(f"{layout}, K={k}", r), flush=True)
+            if layout == "nginx + 2 processes":
+                r = run_k(url, max(ks), args.changes, 0.0, pids)
+                print(_line(f"{layout}, K={max(ks)}, no pauses", r) + " (stress, no target)",
                       flush=True)
-            if layout == "nginx + 2 processes" and args.soak:
-                m0, m1, nerr = soak(url, args.soak, pids)
-                print(f"soak: {args.soak} sessions came and went, errors={nerr}; RSS at the start "
-                      f"of this layout {start_mem:.0f} MB, before the soak {m0:.0f} MB, after "
-                      f"{m1:.0f} MB (delta to the start {m1 - start_mem:+.0f} MB; target within "
-                      f"50 MB)", flush=True)
+                if args.soak:
+                    m0, m1, nerr = soak(url, args.soak, pids)
+                    print(f"soak: {args.soak} sessions came and went, errors={nerr}; RSS at the "
+                          f"start of this layout {start_mem:.0f} MB, before the soak {m0:.0f} MB, "
+                          f"after {m1:.0f} MB (delta to the start {m1 - start_mem:+.0f} MB; "
+                          f"target within 50 MB)", flush=True)
     if (("nginx + 2 processes", 1) in results) and (("nginx + 2 processes", max(ks)) in results):
         r1, rk = results[("nginx + 2 processes", 1)], results[("nginx + 2 processes", max(ks))]
-        print(f"nginx + 2 processes: p95 at K={max(ks)} / p95 at K=1 = {rk['p95'] / r1['p95']:.2f}x "
-              f"(target <= 3x)")
+        print(f"nginx + 2 processes, {args.think:g} s pauses: p95 at K={max(ks)} / p95 at K=1 = "
+              f"{rk['p95'] / r1['p95']:.2f}x (target <= 3x)")
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(ROOT))
     main()

@@ -1,15 +1,15 @@
 """Scale-out layout on loopback: nginx (sticky sessions, websockets) in front of 2 app processes.
 
-Uses deploy/cluster.sh and the same bokeh.client driver as benchmarks/bench_load.py: a few
+Uses deploy/cluster.sh and the same protocol client as benchmarks/bench_load.py: a few
 concurrent sessions each change a slider and must all get their updates, with no error and no
 traceback in the servers' logs. Skipped where nginx is missing and cannot be installed (not root).
 """
+import asyncio
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
-import threading
 from pathlib import Path
 
 import pytest
@@ -36,16 +36,16 @@ def cluster():
 
 
 def test_concurrent_sessions_through_nginx(cluster):
-    from bench_load import one_session
+    from protocol_client import session_run
 
     base, d = cluster
     latencies, errors = [], []
-    threads = [threading.Thread(target=one_session, args=(base + "/app", 3, latencies, errors))
-               for _ in range(6)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(180)
+
+    async def sessions():
+        await asyncio.wait_for(asyncio.gather(*[
+            session_run(base + "/app", 3, 0.0, latencies, errors) for _ in range(6)]), 180)
+
+    asyncio.run(sessions())
     assert not errors, errors[:3]
     assert len(latencies) == 18
     logs = "".join(p.read_text() for p in d.glob("app*.log"))

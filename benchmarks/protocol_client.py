@@ -1,0 +1,187 @@
+"""A light client of the Bokeh server protocol, for load tests: many sessions on one event loop.
+
+Each :class:`Session` does what a browser tab does on the wire, and nothing more:
+
+1. ``GET /app`` (the page: the server creates the session; a proxy may set a route cookie),
+2. opens the websocket with the page's session token (and the cookie),
+3. ``PULL-DOC-REQ`` -> ``PULL-DOC-REPLY`` (the whole document, kept as JSON only),
+4. sends the ``document_ready`` event (Panel then runs its onload callbacks),
+5. changes a slider's ``value`` (``PATCH-DOC``) and waits for the server's ``PATCH-DOC``
+   that carries new data for a named ColumnDataSource.
+
+No Bokeh document is rebuilt on the client (``bokeh.client`` does, and at 30 sessions its own
+CPU use on these 2-core machines would be most of what is measured). Wire format: each message
+is three text frames (header, metadata, content JSON), then ``num_buffers`` pairs of a text
+buffer header and a binary payload.
+"""
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import re
+import time
+import urllib.parse
+
+from tornado.httpclient import AsyncHTTPClient, HTTPRequest
+from tornado.websocket import websocket_connect
+
+_TOKEN = re.compile(r'"token":\s*"([^"]+)"')
+_ids = itertools.count(1)
+
+
+class ProtocolError(RuntimeError):
+    """The server answered with something a browser would not accept."""
+
+
+def _find(node, pred, out):
+    """Models (dicts with type "object") anywhere in a serialized document that match ``pred``."""
+    if isinstance(node, dict):
+        if node.get("type") == "object" and pred(node):
+            out.append(node)
+        for v in node.values():
+            _find(v, pred, out)
+    elif isinstance(node, list):
+        for v in node:
+            _find(v, pred, out)
+    return out
+
+
+class Session:
+    """One browser-like session of a Bokeh/Panel app.
+
+    Parameters
+    ----------
+    url : str
+        The app's page, e.g. ``http://127.0.0.1:8080/app``.
+    source : str
+        ``name`` of the ColumnDataSource whose new data marks an update as done.
+    slider_title : str
+        Start of the title of the Slider that :meth:`change` moves.
+    """
+
+    def __init__(self, url: str, source: str = "time_fast", slider_title: str = "Load inertia"):
+        self.url, self.source_name, self.slider_title = url, source, slider_title
+        self.ws = None
+        self._inbox: asyncio.Queue = asyncio.Queue()
+        self._reader = None
+        self.source_id = self.slider_id = None
+
+    async def open(self, timeout: float = 60.0) -> None:
+        """Load the page, connect the websocket, pull the document and report it ready."""
+        # a browser per session: no client-side queue of page loads (tornado's default is 10)
+        http = AsyncHTTPClient(max_clients=1000)
+        page = await http.fetch(self.url, request_timeout=timeout)
+        token = _TOKEN.search(page.body.decode())
+        if token is None:
+            raise ProtocolError("no session token in the page")
+        cookies = [c.split(";")[0] for c in page.headers.get_list("Set-Cookie")]
+        parts = urllib.parse.urlsplit(self.url)
+        ws_url = urllib.parse.urlunsplit(("ws", parts.netloc, parts.path.rstrip("/") + "/ws", "", ""))
+        headers = {"Origin": f"http://{parts.netloc}"}
+        if cookies:
+            headers["Cookie"] = "; ".join(cookies)
+        self.ws = await websocket_connect(HTTPRequest(ws_url, headers=headers,
+                                                      request_timeout=timeout),
+                                          subprotocols=["bokeh", token.group(1)])
+        # browsers send without Nagle's delay; without this each 3-frame message from here
+        # would wait ~40 ms for the server's delayed ACK
+        self.ws.protocol.set_nodelay(True)
+        self._reader = asyncio.ensure_future(self._read())
+        await self._expect("ACK", timeout)
+        await self._send("PULL-DOC-REQ", {})
+        _, content = await self._expect("PULL-DOC-REPLY", timeout)
+        doc = json.loads(content)["doc"]
+        src = _find(doc, lambda m: m.get("name") == "ColumnDataSource"
+                    and m.get("attributes", {}).get("name") == self.source_name, [])
+        sliders = _find(doc, lambda m: m.get("name") == "Slider" and str(
+            m.get("attributes", {}).get("title", "")).startswith(self.slider_title), [])
+        if not src or not sliders:
+            raise ProtocolError(f"document lacks {self.source_name!r} or the slider")
+        self.source_id, self.slider_id = src[0]["id"], sliders[0]["id"]
+        self._marker = re.compile(r'"id":\s*"%s"' % re.escape(self.source_id))
+        await self._send("PATCH-DOC", {"events": [{
+            "kind": "MessageSent", "msg_type": "bokeh_event",
+            "msg_data": {"type": "event", "name": "document_ready", "values": {"type": "map"}}}]})
+
+    async def change(self, value: float, timeout: float = 60.0) -> float:
+        """Set the slider's value; returns seconds until the source's new data has arrived."""
+        t0 = time.perf_counter()
+        await self._send("PATCH-DOC", {"events": [{
+            "kind": "ModelChanged", "model": {"id": self.slider_id}, "attr": "value",
+            "new": value}]})
+        deadline = t0 + timeout
+        while True:
+            msgtype, content = await self._next(deadline - time.perf_counter())
+            if msgtype == "PATCH-DOC" and self._marker.search(content):
+                return time.perf_counter() - t0
+            if msgtype == "ERROR":
+                raise ProtocolError(content[:200])
+
+    async def close(self) -> None:
+        if self.ws is not None:
+            self.ws.close()
+        if self._reader is not None:
+            self._reader.cancel()
+
+    # -- wire --------------------------------------------------------------
+    async def _send(self, msgtype: str, content: dict) -> None:
+        header = json.dumps({"msgid": f"c{next(_ids)}", "msgtype": msgtype})
+        for frame in (header, "{}", json.dumps(content)):
+            await self.ws.write_message(frame)
+
+    async def _read(self) -> None:
+        """Assemble frames into (msgtype, content text); buffers are read and dropped."""
+        try:
+            while True:
+                header = await self.ws.read_message()
+                if header is None:
+                    break
+                head = json.loads(header)
+                await self.ws.read_message()              # metadata
+                content = await self.ws.read_message()
+                for _ in range(2 * head.get("num_buffers", 0)):
+                    await self.ws.read_message()
+                await self._inbox.put((head["msgtype"], content))
+        finally:
+            await self._inbox.put(("CLOSED", ""))
+
+    async def _next(self, timeout: float):
+        if timeout <= 0:
+            raise TimeoutError("no update in time")
+        msgtype, content = await asyncio.wait_for(self._inbox.get(), timeout)
+        if msgtype == "CLOSED":
+            raise ProtocolError("the server closed the connection")
+        return msgtype, content
+
+    async def _expect(self, want: str, timeout: float):
+        deadline = time.perf_counter() + timeout
+        while True:
+            msgtype, content = await self._next(deadline - time.perf_counter())
+            if msgtype == want:
+                return msgtype, content
+            if msgtype == "ERROR":
+                raise ProtocolError(content[:200])
+
+
+async def session_run(url: str, changes: int, think: float, latencies: list, errors: list,
+                      rng=None, hold: asyncio.Event | None = None) -> None:
+    """Open a session, make ``changes`` slider changes with ``think`` s (mean) between them.
+
+    Latencies (s) and errors (text) are appended to the given lists; nothing is raised.
+    With ``rng`` (a ``random.Random``) the pause is uniform in [0.5, 1.5] x ``think``.
+    With ``hold`` the session stays open until the event is set (concurrent sessions).
+    """
+    s = Session(url)
+    try:
+        await s.open()
+        for i in range(changes):
+            if think > 0:
+                await asyncio.sleep(think * (rng.uniform(0.5, 1.5) if rng else 1.0))
+            latencies.append(await s.change(round(-0.3 + 0.03 * i, 2)))
+        if hold is not None:
+            await hold.wait()
+    except Exception as exc:  # noqa: BLE001 - every failure is counted, not raised
+        errors.append(f"{type(exc).__name__}: {exc}"[:200])
+    finally:
+        await s.close()
