@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import pytest
@@ -45,7 +46,10 @@ def test_concurrent_sessions_through_nginx(cluster):
         await asyncio.wait_for(asyncio.gather(*[
             session_run(base + "/app", 3, 0.0, latencies, errors) for _ in range(6)]), 180)
 
-    asyncio.run(sessions())
+    # on a thread of its own: other tests (Playwright) may leave an event loop running here
+    t = threading.Thread(target=asyncio.run, args=(sessions(),))
+    t.start()
+    t.join(200)
     assert not errors, errors[:3]
     assert len(latencies) == 18
     logs = "".join(p.read_text() for p in d.glob("app*.log"))
