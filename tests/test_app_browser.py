@@ -144,6 +144,9 @@ def test_page_loads_clean_local_only_and_url_has_full_state(app_page, query_keys
             assert float(d[k]) == getattr(default, k), k
     _assert_page_matches(app_page, default.replace(observer="fast"), "time_fast")
     _assert_page_matches(app_page, default.replace(observer="slow"), "time_slow")
+    # the paint shim is in place once the document is ready (figures.PAINT_SHIMS_JS)
+    app_page.page.wait_for_function("""() => Bokeh.require("core/dom").InlineStyleSheet
+        .prototype._update.toString().includes("textContent !== css")""", timeout=TIMEOUT_MS)
     app_page.assert_clean()
     assert "Traceback" not in _log_text(app_server)
 

@@ -92,3 +92,42 @@ def test_theory_tab_is_built_when_first_opened(dash):
     assert dash.theory_box.objects == []
     dash.main_tabs.active = MAIN_TABS.index("Theory")
     assert len(dash.theory_box.objects) == 1
+
+
+def _document(dash):
+    from bokeh.document import Document
+
+    doc = Document()
+    doc.add_root(dash.__panel__().get_root(doc))
+    return doc
+
+
+def test_first_document_holds_only_the_open_tabs_and_tabs_join_when_opened(dash):
+    doc = _document(dash)
+    names = {m.name for m in doc.models if getattr(m, "name", None)}
+    assert {"time_fast", "time_slow", "gains_fast", "gains_slow"} <= names
+    # Compare -> Time responses is open: no Bode, pole, CDM, map or variants models yet
+    assert not names & {"freq_fast", "freq_slow", "poles_real_fast", "cdm_a_real_slow",
+                        "robustness_fast", "variants"}
+    assert len(doc.models) < 450, len(doc.models)          # was 1183 with every tab built
+    assert all(not dash.figs[o].built(g) for o in ("fast", "slow")
+               for g in ("freq", "poles", "cdm"))
+
+    dash.tabs["fast"].active = 1                             # both columns follow
+    names = {m.name for m in doc.models if getattr(m, "name", None)}
+    assert {"freq_fast", "freq_slow"} <= names
+    fr = dash.state.scenario("slow").loop().frequency_response(
+        np.asarray(dash.figs["slow"].freq.data["w"], dtype=float), ("plant_bare",))
+    np.testing.assert_allclose(dash.figs["slow"].freq.data["bare_db"],
+                               20 * np.log10(np.abs(fr["plant_bare"])), rtol=1e-5, atol=1e-5)
+    dash.main_tabs.active = 2                                # Variants
+    assert "variants" in {m.name for m in doc.models if getattr(m, "name", None)}
+    assert len(dash.variants_source.data["variant"]) > 3
+
+
+def test_bound_widgets_skip_panels_server_debounce(dash):
+    from twomass_app.dashboard import SERVER_DEBOUNCE_MS
+
+    assert SERVER_DEBOUNCE_MS == 0
+    assert len(dash._bindings) > 20
+    assert all(w._debounce == SERVER_DEBOUNCE_MS for w, _, _ in dash._bindings)
