@@ -190,6 +190,33 @@ def test_keyboard_slider_changes_plot_data_and_url(app_page, query_keys):
     app_page.assert_clean()
 
 
+_SPEED_RANGE = """() => {
+  for (const m of Bokeh.documents[0].all_models) {
+    if (m.type == "Figure" && m.title && m.title.text == "fast observer: speeds") {
+      return [m.y_range.start, m.y_range.end]; } } }"""
+
+
+def test_zoom_stays_while_the_data_changes(app_page, query_keys):
+    app_page.open(keys=query_keys)
+    p = app_page.page
+    fitted = p.evaluate(_SPEED_RANGE)
+    # what a wheel zoom does: the range moves in the browser and is synced to the server
+    p.evaluate(_SPEED_RANGE.replace("return [m.y_range.start, m.y_range.end];",
+                                    "m.y_range.setv({start: 0.9, end: 1.1}); return 0;"))
+    p.evaluate("() => { window.__first = Bokeh.documents[0].get_model_by_name('time_fast').data; }")
+    time.sleep(0.5)
+    handle = _slider_handle(p, "Load inertia error")
+    handle.focus()
+    handle.press("ArrowRight")
+    p.wait_for_function(
+        "() => Bokeh.documents[0].get_model_by_name('time_fast').data !== window.__first",
+        timeout=TIMEOUT_MS)
+    time.sleep(0.5)
+    assert p.evaluate(_SPEED_RANGE) == [0.9, 1.1]
+    assert fitted != [0.9, 1.1] and fitted[0] < 0.5 < 1.1 < fitted[1]
+    app_page.assert_clean()
+
+
 # -- (c) -------------------------------------------------------------------------------
 SHARED = "?inertia_ratio=0.2&err_JL=-0.3&backlash=0.02&torque_limit=off&view=both"
 

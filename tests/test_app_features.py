@@ -131,3 +131,34 @@ def test_bound_widgets_skip_panels_server_debounce(dash):
     assert SERVER_DEBOUNCE_MS == 0
     assert len(dash._bindings) > 20
     assert all(w._debounce == SERVER_DEBOUNCE_MS for w, _, _ in dash._bindings)
+
+
+def _fit(dash, cols, pad=True):
+    pi = tm.simulate(dash.state.scenario("pi"))
+    v = np.concatenate([getattr(tm.simulate(dash.state.scenario(o)), c) for o in ("fast", "slow")
+                        for c in cols if not c.startswith("pi_")]
+                       + [getattr(pi, c[3:]) for c in cols if c.startswith("pi_")])
+    lo, hi = v.min(), v.max()
+    p = 0.05 * (hi - lo) if pad else 0.0
+    return lo - p, hi + p
+
+
+def test_time_ranges_fit_the_data_on_the_server_and_keep_a_users_zoom(dash):
+    speed, torque, t = (dash.figs["fast"].speed.y_range, dash.figs["slow"].torque.y_range,
+                        dash.figs["slow"].speed.x_range)
+    assert speed is dash.figs["slow"].speed.y_range          # shared by both observers
+    cols = ("omega_ref", "omega_M", "omega_L", "pi_omega_L")
+    np.testing.assert_allclose((speed.start, speed.end), _fit(dash, cols), rtol=1e-12)
+    np.testing.assert_allclose((t.start, t.end), (0.0, dash.state.t_end), rtol=1e-12)
+    tcols = ("T_M", "T_s", "d_hat", "pi_T_M")
+    np.testing.assert_allclose((torque.start, torque.end), _fit(dash, tcols), rtol=1e-12)
+
+    speed.update(start=0.9, end=1.1)                         # the user zooms (synced back)
+    dash.state.err_JL = -0.4
+    assert (speed.start, speed.end) == (0.9, 1.1)            # the zoom stays
+    np.testing.assert_allclose((speed.reset_start, speed.reset_end), _fit(dash, cols), rtol=1e-12)
+    np.testing.assert_allclose((torque.start, torque.end), _fit(dash, tcols), rtol=1e-12)
+
+    speed.update(start=speed.reset_start, end=speed.reset_end)   # reset tool: fitting again
+    dash.state.inertia_ratio = 0.5
+    np.testing.assert_allclose((speed.start, speed.end), _fit(dash, cols), rtol=1e-12)

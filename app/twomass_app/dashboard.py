@@ -14,7 +14,7 @@ import twomass as tm
 from . import exports, theory
 from .compute import OBSERVERS, VARIANT_METRICS, compute, variants
 from .robustness_view import RobustnessView
-from .figures import GROUPS, ObserverFigures, legend_html, shared_ranges
+from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .state import FIELDS, QUERY_KEYS, DashboardState, parse_query, to_query
 
 log = logging.getLogger("twomass.app")
@@ -102,6 +102,7 @@ class Dashboard(pn.viewable.Viewer):
         self.error = ""
         self.notices: list[str] = []
         ranges = shared_ranges()
+        self.ranges = RangeFitter(ranges)
         self.figs = {o: ObserverFigures(o, ranges) for o in OBSERVERS}
         self.url_source = ColumnDataSource(name="url_state", data={"query": [""]})
         self.url_source.js_on_change("data", CustomJS(code=_URL_JS))
@@ -416,6 +417,7 @@ class Dashboard(pn.viewable.Viewer):
                 self._results = res
                 for o in OBSERVERS:
                     self._pending[o] = set(GROUPS)
+                self.ranges.fit(res)
                 self._push()
                 for o in OBSERVERS:
                     self.gains_source[o].data = _gains_data(_gains_rows(

@@ -362,13 +362,14 @@ def _report_figures(results: Results, observers):
     Returns ``[(section, heading, rows of figures)]``: one row per kind of plot, one figure
     per observer; plots that ObserverFigures gains later land in a last "More plots" section.
     """
-    from .figures import ObserverFigures, shared_ranges
+    from .figures import ObserverFigures, RangeFitter, shared_ranges
 
     # float32 time data: the plots do not need more, and the report is ~200 kB smaller
     compact = dataclasses.replace(results, time={
         o: {k: np.asarray(v, dtype=np.float32) for k, v in cols.items()}
         for o, cols in results.time.items()})
     ranges = shared_ranges()
+    RangeFitter(ranges).fit(compact)
     figs = {}
     for o in observers:
         figs[o] = ObserverFigures(o, ranges)

@@ -5,7 +5,8 @@ import html
 import math
 
 import numpy as np
-from bokeh.models import ColumnDataSource, DataRange1d, GlyphRenderer, HoverTool, Line, Span
+from bokeh.models import (ColumnDataSource, DataRange1d, GlyphRenderer, HoverTool, Line, Range1d,
+                          Span)
 from bokeh.plotting import figure
 
 COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
@@ -296,4 +297,47 @@ def _assign(source, data: dict) -> None:
 
 def shared_ranges() -> dict:
     """Ranges shared by both observer columns (linked zoom)."""
-    return {"w": _range(), "t": _range(), "speed": _range(), "torque": _range()}
+    return {"w": _range(), **{k: Range1d(0, 1) for k in FITTED}}
+
+
+#: shared time-figure ranges the server fits to the data -> the time columns they span
+FITTED = {"t": ("t",), "speed": ("omega_ref", "omega_M", "omega_L", "pi_omega_L"),
+          "torque": ("T_M", "T_s", "d_hat", "pi_T_M")}
+
+
+class RangeFitter:
+    """Fits the shared time ranges to new data on the server, unless the user has zoomed.
+
+    A DataRange1d fits itself in the browser during a paint, and its change then asks every
+    linked figure for a second paint; ranges set with the data arrive in the same message and
+    the figures paint once. The ranges stay synced with the browser (zoom and pan come back):
+    a range the user moved keeps its place, and its reset (reset_start/reset_end, always the
+    latest fit) hands it back to the fitting.
+
+    Parameters
+    ----------
+    ranges : dict
+        ``shared_ranges()``.
+    """
+
+    def __init__(self, ranges: dict):
+        self.ranges = ranges
+        self._fitted: dict[str, tuple[float, float]] = {}
+
+    def fit(self, res) -> None:
+        """Fit to ``res.time`` (a ``compute.Results``); call inside ``pn.io.hold()``."""
+        for key, cols in FITTED.items():
+            v = np.concatenate([np.asarray(res.time[o][c], dtype=float).ravel()
+                                for o in res.time for c in cols])
+            v = v[np.isfinite(v)]
+            if v.size == 0:
+                continue
+            lo, hi = float(v.min()), float(v.max())
+            if key != "t":          # 5 % margins, as DataRange1d's default padding
+                pad = 0.05 * (hi - lo) or 0.05 * max(abs(hi), 1.0)
+                lo, hi = lo - pad, hi + pad
+            rng = self.ranges[key]
+            if self._fitted.get(key) in (None, (rng.start, rng.end)):
+                rng.update(start=lo, end=hi)
+            rng.update(reset_start=lo, reset_end=hi)
+            self._fitted[key] = (lo, hi)
