@@ -166,6 +166,8 @@ def main():
                     help="mean pause (s) between a session's changes (uniform 0.5-1.5 x)")
     ap.add_argument("--soak", type=int, default=500)
     args = ap.parse_args()
+    if args.think < 0:
+        ap.error("--think must be >= 0 (seconds)")
     ks = [int(k) for k in args.ks.split(",")]
     env = {"TWOMASS_SESSION_LIFETIME_MS": "2000", "TWOMASS_CHECK_SESSIONS_MS": "1000"}
     results = {}

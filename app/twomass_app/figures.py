@@ -52,6 +52,11 @@ def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **
 
 
 _DASH = {"solid": "", "dashed": "6,4", "dotted": "2,3"}
+#: lines of the time figures: (time column, label, COLORS key, dash, width)
+SPEED_LINES = (("omega_ref", "ω_ref", "ref", "dashed", 1), ("omega_M", "ω_M", "M", "solid", 2),
+               ("omega_L", "ω_L", "L", "solid", 2), ("pi_omega_L", "PI: ω_L", "pi", "dashed", 1))
+TORQUE_LINES = (("T_M", "T_M", "M", "solid", 2), ("T_s", "T_s", "Ts", "solid", 2),
+                ("d_hat", "d̂", "dhat", "dotted", 1), ("pi_T_M", "PI: T_M", "pi", "dashed", 1))
 
 
 def _line(f, src, x, y, label, color, dash="solid", width=2):
@@ -208,18 +213,12 @@ class ObserverFigures:
     def _build_time(self):
         label, r = self.label, self.ranges
         speed = _fig(f"{label}: speeds", x_range=r["t"], y_range=r["speed"])
-        rs = [_line(speed, self.time, "t", "omega_ref", "ω_ref", COLORS["ref"], "dashed", 1),
-              _line(speed, self.time, "t", "omega_M", "ω_M", COLORS["M"]),
-              _line(speed, self.time, "t", "omega_L", "ω_L", COLORS["L"]),
-              _line(speed, self.time, "t", "pi_omega_L", "PI: ω_L", COLORS["pi"], "dashed", 1)]
-        _hover(speed, rs, "t", "t")
-        _legend(speed)
         torque = _fig(f"{label}: torques", x_range=r["t"], y_range=r["torque"])
-        rs = [_line(torque, self.time, "t", "T_M", "T_M", COLORS["M"]),
-              _line(torque, self.time, "t", "T_s", "T_s", COLORS["Ts"]),
-              _line(torque, self.time, "t", "d_hat", "d̂", COLORS["dhat"], "dotted", 1),
-              _line(torque, self.time, "t", "pi_T_M", "PI: T_M", COLORS["pi"], "dashed", 1)]
-        _hover(torque, rs, "t", "t")
+        for f, lines in ((speed, SPEED_LINES), (torque, TORQUE_LINES)):
+            rs = [_line(f, self.time, "t", col, name, COLORS[c], dash, width)
+                  for col, name, c, dash, width in lines]
+            _hover(f, rs, "t", "t")
+        _legend(speed)
         self.limits = [Span(location=v, dimension="width", line_color="red", line_dash="dashed",
                             line_alpha=0.7) for v in (1.2, -1.2)]
         for s in self.limits:
@@ -301,8 +300,8 @@ def shared_ranges() -> dict:
 
 
 #: shared time-figure ranges the server fits to the data -> the time columns they span
-FITTED = {"t": ("t",), "speed": ("omega_ref", "omega_M", "omega_L", "pi_omega_L"),
-          "torque": ("T_M", "T_s", "d_hat", "pi_T_M")}
+FITTED = {"t": ("t",), "speed": tuple(line[0] for line in SPEED_LINES),
+          "torque": tuple(line[0] for line in TORQUE_LINES)}
 
 
 class RangeFitter:
