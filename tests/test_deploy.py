@@ -36,6 +36,19 @@ def cluster():
         shutil.rmtree(d, ignore_errors=True)
 
 
+def _run(coro, timeout=200):
+    """Run ``coro`` to its end on a thread of its own (Playwright may leave a loop running here)."""
+    t = threading.Thread(target=asyncio.run, args=(coro,))
+    t.start()
+    t.join(timeout)
+    assert not t.is_alive(), "sessions did not finish in time"
+
+
+def _served(d):
+    """Websocket sessions each app process has opened so far (one entry per process)."""
+    return [p.read_text().count("WebSocket connection opened") for p in sorted(d.glob("app*.log"))]
+
+
 def test_concurrent_sessions_through_nginx(cluster):
     from protocol_client import session_run
 
@@ -46,17 +59,38 @@ def test_concurrent_sessions_through_nginx(cluster):
         await asyncio.wait_for(asyncio.gather(*[
             session_run(base + "/app", 3, 0.0, latencies, errors) for _ in range(6)]), 180)
 
-    # on a thread of its own: other tests (Playwright) may leave an event loop running here
-    t = threading.Thread(target=asyncio.run, args=(sessions(),))
-    t.start()
-    t.join(200)
+    _run(sessions())
     assert not errors, errors[:3]
     assert len(latencies) == 18
     logs = "".join(p.read_text() for p in d.glob("app*.log"))
     assert "Traceback" not in logs
-    # both processes served sessions (sticky hashing spreads new clients)
-    served = [p.read_text().count("WebSocket connection opened") for p in sorted(d.glob("app*.log"))]
-    assert all(n > 0 for n in served), served
+    assert sum(_served(d)) >= 6
+
+
+def test_new_clients_are_spread_over_both_processes(cluster):
+    """Each new client gets a random route key, so both processes get sessions.
+
+    Random keys may all land on one process by chance (6 clients: ~5 %), so more new clients
+    are opened, one at a time, until both have served one: with at most 30 clients in all the
+    chance of a false failure is below 1e-5 even at a 65/35 split of the hash ring.
+    """
+    from protocol_client import session_run
+
+    base, d = cluster
+    start = _served(d)
+    errors = []
+
+    async def until_both():
+        for _ in range(30):
+            await session_run(base + "/app", 0, 0.0, [], errors)
+            await asyncio.sleep(0.2)   # the log line is written when the websocket opens
+            if all(n > m for n, m in zip(_served(d), start)):
+                return
+
+    _run(until_both())
+    assert not errors, errors[:3]
+    served = [n - m for n, m in zip(_served(d), start)]
+    assert len(served) == 2 and all(n > 0 for n in served), served
 
 
 def test_cookie_pins_a_client_to_one_process(cluster):
