@@ -113,7 +113,7 @@ class Dashboard(pn.viewable.Viewer):
         self.gains_source = {o: ColumnDataSource(name=f"gains_{o}", data=_gains_data([]))
                              for o in OBSERVERS}
         self.gains = {o: _gains_table(self.gains_source[o], o) for o in OBSERVERS}
-        self.copy = pn.widgets.Button(name="Copy link", button_type="primary", width=110)
+        self.copy = pn.widgets.Button(label="Copy link", color="primary", width=110)
         self.copy.js_on_click(code=_COPY_JS)
         self._widgets = self._make_widgets()
         self.tabs, self.group_box = {}, {}
@@ -166,7 +166,7 @@ class Dashboard(pn.viewable.Viewer):
         self._syncing = False
         lo, hi = s.param.inertia_ratio.bounds
         self.r0_slider = self._bind(
-            pn.widgets.FloatSlider(name="Inertia ratio R0 (log scale)", start=math.log10(lo),
+            pn.widgets.FloatSlider(label="Inertia ratio R0 (log scale)", start=math.log10(lo),
                                    end=math.log10(hi), step=0.01, format=_log_formatter(),
                                    value=math.log10(s.inertia_ratio), width=290),
             "inertia_ratio", to_state=lambda v: _clamp(float(f"{10 ** v:.4g}"), lo, hi),
@@ -181,32 +181,32 @@ class Dashboard(pn.viewable.Viewer):
             start = p.bounds[0] if start is None else start
             end = p.bounds[1] if end is None else end
             w[name] = self._bind(
-                pn.widgets.FloatSlider(name=p.label, start=start, end=end, step=p.step or 0.01,
+                pn.widgets.FloatSlider(label=p.label, start=start, end=end, step=p.step or 0.01,
                                        value=_clamp(getattr(s, name), start, end),
                                        width=290),
                 name, to_widget=lambda v, a=start, b=end: _clamp(v, a, b))
         finite = math.isfinite(s.torque_limit)
         self.limit_slider = self._bind(
-            pn.widgets.FloatSlider(name="Torque limit ±", start=0.2, end=5.0, step=0.05,
+            pn.widgets.FloatSlider(label="Torque limit ±", start=0.2, end=5.0, step=0.05,
                                    value=_clamp(s.torque_limit if finite else 1.2, 0.2, 5.0),
                                    disabled=not finite, width=290),
             "torque_limit", to_state=lambda v: None if self.limit_off.value else _clean(v),
             to_widget=lambda v: _clamp(v, 0.2, 5.0) if math.isfinite(v) else None)
         self.limit_off = self._bind(
-            pn.widgets.Checkbox(name="no torque limit", value=not finite), "torque_limit",
+            pn.widgets.Checkbox(label="no torque limit", value=not finite), "torque_limit",
             to_state=lambda off: math.inf if off else _clean(self.limit_slider.value),
             to_widget=math.isinf)
         self.r_slider = self._bind(
-            pn.widgets.FloatSlider(name="slow observer r", start=0.1, end=20.0, step=0.05,
+            pn.widgets.FloatSlider(label="slow observer r", start=0.1, end=20.0, step=0.05,
                                    value=_clamp(s.slow_r or 2.0, 0.1, 20.0),
                                    disabled=s.slow_r is None, width=290),
             "slow_r", to_state=lambda v: None if self.r_default.value else _clean(v),
             to_widget=lambda v: None if v is None else _clamp(v, 0.1, 20.0))
         self.r_default = self._bind(
-            pn.widgets.Checkbox(name="slow r = p = 1 + R0 (eq. 38)", value=s.slow_r is None),
+            pn.widgets.Checkbox(label="slow r = p = 1 + R0 (eq. 38)", value=s.slow_r is None),
             "slow_r", to_state=lambda on: _PDEFAULT if on else _clean(self.r_slider.value),
             to_widget=lambda v: v is None)
-        w["anti_windup"] = self._bind(pn.widgets.Checkbox(name="Anti-windup", value=s.anti_windup),
+        w["anti_windup"] = self._bind(pn.widgets.Checkbox(label="Anti-windup", value=s.anti_windup),
                                       "anti_windup", to_state=bool)
         w["reference_path"] = self._bind(
             pn.widgets.RadioButtonGroup(options={"PI": "pi", "I-P (no PI zero)": "ip"},
@@ -214,26 +214,26 @@ class Dashboard(pn.viewable.Viewer):
             to_state=lambda v: v)
         for name in ("gamma1", "gamma2", "gamma3"):
             p = s.param[name]
-            w[name] = self._bind(pn.widgets.FloatInput(name=p.label, value=getattr(s, name),
+            w[name] = self._bind(pn.widgets.FloatInput(label=p.label, value=getattr(s, name),
                                                        start=p.bounds[0], end=p.bounds[1],
                                                        step=0.05, width=90), name)
         self.H_slider = self._bind(
-            pn.widgets.FloatSlider(name="fast design H", start=1.05, end=4.0, step=0.01,
+            pn.widgets.FloatSlider(label="fast design H", start=1.05, end=4.0, step=0.01,
                                    value=_clamp(s.fast_H or math.sqrt(5), 1.05, 4.0),
                                    disabled=s.fast_H is None, width=290),
             "fast_H", to_state=lambda v: None if self.H_auto.value else _clean(v),
             to_widget=lambda v: None if v is None else _clamp(v, 1.05, 4.0))
         self.H_auto = self._bind(
-            pn.widgets.Checkbox(name="H from the indices (Hori: 0.8√5 = 1.789)",
+            pn.widgets.Checkbox(label="H from the indices (Hori: 0.8√5 = 1.789)",
                                 value=s.fast_H is None), "fast_H",
             to_state=lambda on: _PDEFAULT if on else _clean(self.H_slider.value),
             to_widget=lambda v: v is None)
         for name in ("J_total", "K_s"):
             p = s.param[name]
-            w[name] = self._bind(pn.widgets.FloatInput(name=p.label, value=getattr(s, name),
+            w[name] = self._bind(pn.widgets.FloatInput(label=p.label, value=getattr(s, name),
                                                        start=p.bounds[0], end=p.bounds[1],
                                                        width=120), name)
-        self.preset = pn.widgets.Select(name="Preset", options=["—"] + list(PRESETS), width=260)
+        self.preset = pn.widgets.Select(label="Preset", options=["—"] + list(PRESETS), width=260)
         self.preset.param.watch(self._apply_preset, "value")
         return w
 

@@ -53,13 +53,13 @@ class RobustnessView(pn.viewable.Viewer):
         super().__init__(**params)
         self.state, self.load = state, load
         self.map: tm.RobustnessMap | None = None
-        self.axis = pn.widgets.Select(name="Model-error axis", options={v: k for k, v in AXES.items()},
+        self.axis = pn.widgets.Select(label="Model-error axis", options={v: k for k, v in AXES.items()},
                                       value="err_JL", width=200)
-        self.n = pn.widgets.Select(name="Cells per axis", options=[10, 20, 30, 50], value=30,
+        self.n = pn.widgets.Select(label="Cells per axis", options=[10, 20, 30, 50], value=30,
                                    width=120)
-        self.metric = pn.widgets.Select(name="Metric", options={v[0]: k for k, v in METRICS.items()},
+        self.metric = pn.widgets.Select(label="Metric", options={v[0]: k for k, v in METRICS.items()},
                                         value="overshoot", width=200)
-        self.button = pn.widgets.Button(name="Compute maps", button_type="primary", width=150)
+        self.button = pn.widgets.Button(label="Compute maps", color="primary", width=150)
         self.progress = pn.indicators.Progress(value=0, max=100, width=200, visible=False)
         self.status = pn.pane.Markdown("Press *Compute maps* (fast and slow, all other settings "
                                        "as in the Compare tab). Click a cell to load it.",
