@@ -71,7 +71,7 @@ def test_new_clients_are_spread_over_both_processes(cluster):
     """Each new client gets a random route key, so both processes get sessions.
 
     Random keys may all land on one process by chance (6 clients: ~5 %), so more new clients
-    are opened, one at a time, until both have served one: with at most 30 clients in all the
+    are opened, one at a time, until both have served one: with at most 30 new clients the
     chance of a false failure is below 1e-5 even at a 65/35 split of the hash ring.
     """
     from protocol_client import session_run
