@@ -158,17 +158,35 @@ def _line(label, r):
             f"{r['first_error'] or ''}")
 
 
+def _bounded(kind, lo, hi):
+    """An argparse type: ``kind`` in [lo, hi] (bounded work), or a clear usage error."""
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not lo <= value <= hi:        # also refuses nan
+            raise argparse.ArgumentTypeError(f"{text} is outside [{lo:g}, {hi:g}]")
+        return value
+    return parse
+
+
+def _ks(text):
+    """``--ks``: comma-separated session counts, each in [1, 200]."""
+    return [_bounded(int, 1, 200)(k) for k in text.split(",")]
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--changes", type=int, default=20)
-    ap.add_argument("--ks", default="1,10,30")
-    ap.add_argument("--think", type=float, default=THINK,
-                    help="mean pause (s) between a session's changes (uniform 0.5-1.5 x)")
-    ap.add_argument("--soak", type=int, default=500)
+    ap.add_argument("--changes", type=_bounded(int, 1, 1000), default=20)
+    ap.add_argument("--ks", type=_ks, default=[1, 10, 30],
+                    help="concurrent sessions, comma-separated (each 1-200)")
+    ap.add_argument("--think", type=_bounded(float, 0.0, 60.0), default=THINK,
+                    help="mean pause (s) between a session's changes (uniform 0.5-1.5 x; 0-60)")
+    ap.add_argument("--soak", type=_bounded(int, 0, 100_000), default=500)
     args = ap.parse_args()
-    if args.think < 0:
-        ap.error("--think must be >= 0 (seconds)")
-    ks = [int(k) for k in args.ks.split(",")]
+    ks = args.ks
     env = {"TWOMASS_SESSION_LIFETIME_MS": "2000", "TWOMASS_CHECK_SESSIONS_MS": "1000"}
     results = {}
     for layout, ctx in (("1 process", single), ("nginx + 2 processes", cluster)):

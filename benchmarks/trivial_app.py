@@ -13,8 +13,9 @@ x = np.linspace(0, 50, 2001)
 src = ColumnDataSource(name="trivial", data={"x": x, "y": np.sin(x)})
 fig = figure(height=300, sizing_mode="stretch_width")
 fig.line("x", "y", source=src)
-slider = pn.widgets.FloatSlider(name="a", start=0, end=1, step=0.01, value=0.2)
-if "debounce" in pn.state.session_args:     # ?debounce=0: the dashboard's setting
-    slider._debounce = int(pn.state.session_args["debounce"][0])
+slider = pn.widgets.FloatSlider(label="a", start=0, end=1, step=0.01, value=0.2)
+debounce = pn.state.session_args.get("debounce", [b""])[0]
+if debounce.isdigit() and int(debounce) <= 1000:   # ?debounce=0: the dashboard's setting
+    slider._debounce = int(debounce)
 slider.param.watch(lambda e: src.data.update(y=np.sin(x * (1 + e.new))), "value")
 pn.Column(slider, pn.pane.Bokeh(fig)).servable()

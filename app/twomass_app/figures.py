@@ -13,7 +13,7 @@ COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467b
           "ref": "#2ca02c", "M": "#ff7f0e", "L": "#1f77b4", "Ts": "#8c564b", "dhat": "#17becf"}
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 DAMPING = (0.2, 0.5, 0.7)
-#: Data groups, one per tab: time responses, frequency responses, poles.
+#: Data groups, one per tab: time responses, frequency responses, poles, coefficient diagram.
 GROUPS = ("time", "freq", "poles", "cdm")
 
 
