@@ -133,13 +133,13 @@ def test_bound_widgets_skip_panels_server_debounce(dash):
     assert all(w._debounce == SERVER_DEBOUNCE_MS for w, _, _ in dash._bindings)
 
 
-def _fit(dash, cols, pad=True):
+def _fit(dash, cols):
     pi = tm.simulate(dash.state.scenario("pi"))
     v = np.concatenate([getattr(tm.simulate(dash.state.scenario(o)), c) for o in ("fast", "slow")
                         for c in cols if not c.startswith("pi_")]
                        + [getattr(pi, c[3:]) for c in cols if c.startswith("pi_")])
     lo, hi = v.min(), v.max()
-    p = 0.05 * (hi - lo) if pad else 0.0
+    p = 0.05 * (hi - lo)                                    # DataRange1d's padding
     return lo - p, hi + p
 
 
