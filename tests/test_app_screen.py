@@ -1,0 +1,475 @@
+"""What a person sees: every table cell and control on the rendered page equals the computed value.
+
+The other browser tests read ColumnDataSources; a source can hold new numbers while the screen
+still shows old ones (Bokeh 3.9's DataTable is not redrawn when its row count is unchanged).
+These tests read the DOM text (shadow roots included) after each kind of change a user makes,
+and compare every number shown with what twomass's core computes for the state in the page's
+URL, to the precision shown: a number printed with k decimals must lie within half a unit of
+its last digit of the computed value.
+
+The expected values come from the core (``Scenario.design``, ``Scenario.loop``,
+``sampled_loop``, ``simulate``), never from the app's own tables.
+"""
+from __future__ import annotations
+
+import json
+import os
+import math
+import re
+import time
+from urllib.parse import parse_qsl, urlparse
+
+import pytest
+
+import twomass as tm
+
+pytestmark = [pytest.mark.browser,
+              pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
+
+TIMEOUT_S = float(os.environ.get("TWOMASS_SCREEN_TIMEOUT", "60"))
+
+# -- reading the page ---------------------------------------------------------------------
+#: Every element of the page, shadow roots included, as {kind, ...} records a test can check.
+_READ = r"""() => {
+  const all = [];
+  (function walk(root) {
+    for (const el of root.querySelectorAll('*')) {
+      all.push(el);
+      if (el.shadowRoot) walk(el.shadowRoot);
+    }
+  })(document);
+  const text = el => (el.textContent || '').replace(/\s+/g, ' ').trim();
+  const tables = {};
+  for (const el of all) {
+    if (el.tagName === 'TABLE' && el.dataset.table) {
+      tables[el.dataset.table] = Array.from(el.querySelectorAll('tbody tr'))
+        .map(tr => Array.from(tr.children).map(text));
+    }
+  }
+  // Bokeh DataTables (SlickGrid): named by their first column's title
+  for (const el of all) {
+    if (!(el.classList && el.classList.contains('slick-header-columns'))) continue;
+    let grid = el;
+    while (grid && !(grid.className && String(grid.className).includes('slickgrid_'))) {
+      grid = grid.parentElement;
+    }
+    if (!grid) continue;
+    const first = text(el.children[0] || el);
+    const name = first.startsWith('Fast observer') ? 'gains-fast'
+               : first.startsWith('Slow observer') ? 'gains-slow'
+               : first.startsWith('variant') ? 'variants' : first;
+    const rows = Array.from(grid.querySelectorAll('.slick-row'))
+      .sort((a, b) => parseFloat(a.style.top) - parseFloat(b.style.top))
+      .map(r => Array.from(r.querySelectorAll('.slick-cell')).map(text));
+    tables[name] = rows;
+  }
+  const sliders = {};
+  for (const el of all) {
+    if (!(el.classList && el.classList.contains('bk-slider-title'))) continue;
+    const t = text(el);
+    const k = t.lastIndexOf(': ');
+    const group = el.closest('.bk-input-group') || el.parentElement;
+    const handle = group ? group.querySelector('.noUi-handle') : null;
+    const disabled = group ? !!group.querySelector('[disabled], .noUi-target[disabled]') : false;
+    sliders[k < 0 ? t : t.slice(0, k)] = {value: k < 0 ? null : t.slice(k + 2), disabled};
+  }
+  const inputs = {};
+  for (const el of all) {
+    if (el.tagName !== 'INPUT' || !el.closest) continue;
+    const group = el.closest('.bk-input-group');
+    if (el.type === 'checkbox') {
+      const label = el.closest('label');
+      inputs[label ? text(label) : el.id] = el.checked;
+    } else if (group && el.type !== 'file') {
+      const label = group.querySelector('label');
+      if (label) inputs[text(label)] = el.value;
+    }
+  }
+  const selects = {};
+  for (const el of all) {
+    if (el.tagName !== 'SELECT') continue;
+    const group = el.closest('.bk-input-group');
+    const label = group ? group.querySelector('label') : null;
+    const opt = el.options[el.selectedIndex];
+    selects[label ? text(label) : '?'] = opt ? text(opt) : null;
+  }
+  const alerts = all.filter(el => el.classList && el.classList.contains('alert'))
+    .filter(el => el.getBoundingClientRect().height > 0).map(text);
+  return {tables, sliders, inputs, selects, alerts, url: location.search};
+}"""
+
+_NUMBER = re.compile(r"[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+−]?\d+)?%?|∞")
+
+
+def shown_numbers(text: str) -> list[tuple[float, float]]:
+    """The numbers in a text with half a unit of their last shown digit: [(value, tolerance)]."""
+    out = []
+    for tok in _NUMBER.findall(text):
+        if tok == "∞":
+            out.append((math.inf, 0.0))
+            continue
+        pct = tok.endswith("%")
+        t = tok.rstrip("%").replace("−", "-")
+        mant, _, exp = t.lower().partition("e")
+        decimals = len(mant.split(".")[1]) if "." in mant else 0
+        ulp = 10.0 ** (int(exp or 0) - decimals)
+        value = float(t)
+        if pct:
+            value, ulp = value / 100, ulp / 100
+        out.append((value, ulp / 2))
+    return out
+
+
+def numbers_differ(text: str, expected) -> str | None:
+    """Why ``text`` does not show the numbers ``expected`` (in order), or None."""
+    got = shown_numbers(text)
+    expected = [float(e) for e in expected]
+    if len(got) != len(expected):
+        return f"{text!r}: {len(got)} numbers shown, {len(expected)} computed {expected}"
+    for (v, tol), e in zip(got, expected):
+        if math.isinf(e) or math.isinf(v):
+            if v != e:
+                return f"{text!r}: shows {v}, computed {e}"
+        elif abs(v - e) > tol * (1 + 1e-9) + 1e-12 * abs(e):
+            return f"{text!r}: shows {v} (± {tol:g}), computed {e!r}"
+    return None
+
+
+# -- what the core computes for a state ----------------------------------------------------
+def url_state(search: str) -> tuple[tm.Scenario, str]:
+    """The Scenario (fast) and the view of a page's query."""
+    q = dict(parse_qsl(search.lstrip("?"), keep_blank_values=True))
+    view = q.pop("view", "both")
+    kw = {}
+    for k, v in q.items():
+        if k in ("reference_path",):
+            kw[k] = v
+        elif k == "anti_windup":
+            kw[k] = v == "true"
+        elif k == "torque_limit" and v == "off":
+            kw[k] = math.inf
+        elif (k, v) in (("slow_r", "p"), ("fast_H", "cdm")):
+            kw[k] = None
+        else:
+            kw[k] = float(v)
+    return tm.Scenario(**kw), view
+
+
+def _margins_texts(m):
+    gm = [] if math.isinf(m.gain_margin) else [m.gain_margin, 20 * math.log10(m.gain_margin)]
+    return (gm or [math.inf]), ([m.phase_margin])
+
+
+class Computed:
+    """What the core computes for one scenario: designs, loops, margins, simulations."""
+
+    def __init__(self, scen: tm.Scenario):
+        self.scen = scen
+        self.sampled = scen.sample_time > 0
+        self.sim = {o: tm.simulate(scen.replace(observer=o)) for o in ("fast", "slow", "pi")}
+
+    def loop(self, o):
+        if self.sampled:
+            return tm.sampled_loop(self.scen, o)
+        return self.scen.loop(o)
+
+    def gains(self, o) -> dict:
+        """Row label -> (expected numbers of the value cell, check of the note cell or None)."""
+        s, d = self.scen, self.scen.design(o)
+        loop = self.loop(o)
+        m = loop.margins()
+        rows = {}
+        if o == "fast":
+            rows["K"] = [d.K]
+            rows["H"] = [d.H]
+            rows["R = J_L/J_M"] = [d.R]
+            rows["ω_o"] = [s.fast_cutoff_ratio * s.nominal_plant().omega_r]     # eq. (3)
+        else:
+            rows["r"] = [d.r]
+            rows["ω_o"] = [d.omega_o]
+            rows["ω_c"] = [d.omega_c]
+        rows["Kp"], rows["KI"], rows["τ"] = [d.Kp], [d.KI], [d.tau]
+        rows["γ nominal"] = list(d.gamma)
+        rows["γ real loop"] = [] if self.sampled else list(s.loop(o).gamma)
+        rows["gain margin"], rows["phase margin"] = _margins_texts(m)
+        me, pi = self.sim[o].metrics, self.sim["pi"].metrics
+        rows["overshoot / settling"] = ([me["overshoot"], me["settling_time"]],
+                                        [pi["overshoot"], pi["settling_time"]])
+        rows["load dip / recovery"] = ([me["dip"], me["recovery_time"]],
+                                       [pi["dip"], pi["recovery_time"]])
+        poles = loop.poles_s if self.sampled else loop.poles
+        rows["verdict"] = (loop.stable, float(max(poles.real)), bool(me["stable"]))
+        return rows
+
+
+def gains_mismatches(rows, want: dict, o: str) -> list[str]:
+    """Every difference between a rendered gains table and the computed values."""
+    bad = []
+    shown = {r[0]: r[1:] for r in rows if r}
+    for label, exp in want.items():
+        if label not in shown:
+            bad.append(f"{o}: row {label!r} missing (rows: {list(shown)})")
+            continue
+        cells = shown[label]
+        if label == "verdict":
+            lin, max_re, nl = exp
+            value, note = cells[0], cells[1] if len(cells) > 1 else ""
+            if ("UNSTABLE" in value) == lin or "stable" not in value.lower():
+                bad.append(f"{o}: verdict {value!r}, linear loop stable = {lin}")
+            why = numbers_differ(value.split("max Re")[-1], [max_re])
+            if why:
+                bad.append(f"{o}: verdict max Re {why}")
+            if ("NOT stable" in note) == nl:
+                bad.append(f"{o}: verdict {note!r}, nonlinear simulation stable = {nl}")
+            continue
+        if isinstance(exp, tuple):
+            value_exp, note_exp = exp
+            why = numbers_differ(cells[1], note_exp)
+            if why:
+                bad.append(f"{o}: {label} (PI) {why}")
+        else:
+            value_exp = exp
+        why = numbers_differ(cells[0], value_exp)
+        if why:
+            bad.append(f"{o}: {label} {why}")
+    return bad
+
+
+def _slider(sliders, prefix):
+    for k, v in sliders.items():
+        if k.startswith(prefix):
+            return v
+    return None
+
+
+def controls_mismatches(page_state, scen: tm.Scenario) -> list[str]:
+    """Sliders, spinners and checkboxes against the state (disabled ones show the value in use)."""
+    bad = []
+    sliders, inputs = page_state["sliders"], page_state["inputs"]
+    direct = {"Load inertia error": scen.err_JL, "Motor inertia error": scen.err_JM,
+              "Shaft stiffness error": scen.err_Ks, "Backlash": scen.backlash,
+              "Speed reference step": scen.ref_step, "Load torque step": scen.disturbance_step,
+              "Load step time": scen.disturbance_time, "Simulated time": scen.t_end,
+              "Fast observer cut-off": scen.fast_cutoff_ratio,
+              "Controller sample time": scen.sample_time,
+              "Inertia ratio R0": scen.inertia_ratio,
+              "slow observer r": scen.design("slow").r,
+              "fast design H": scen.design("fast").H}
+    if math.isfinite(scen.torque_limit):
+        direct["Torque limit"] = scen.torque_limit
+    for prefix, want in direct.items():
+        s = _slider(sliders, prefix)
+        if s is None:
+            bad.append(f"slider {prefix!r} not found ({list(sliders)})")
+            continue
+        why = numbers_differ(s["value"] or "", [want])
+        if why:
+            bad.append(f"slider {prefix!r}: {why}")
+    for label, want in (("J_M + J_L", scen.J_total), ("Shaft stiffness K_s", scen.K_s),
+                        ("Target γ1", scen.gamma1), ("Target γ2", scen.gamma2),
+                        ("Target γ3", scen.gamma3)):
+        got = inputs.get(label)
+        if got is None or numbers_differ(got, [want]) and float(got) != want:
+            bad.append(f"input {label!r} shows {got!r}, state {want!r}")
+    return bad
+
+
+def screen_mismatches(page) -> list[str]:
+    """All differences between what the page shows and what the core computes for its URL."""
+    ps = page.evaluate(_READ)
+    try:
+        scen, view = url_state(ps["url"])
+    except (ValueError, TypeError) as exc:
+        return [f"URL {ps['url']!r} is not a valid state: {exc}"]
+    comp = _computed(scen)
+    bad = controls_mismatches(ps, scen)
+    for o in ("fast", "slow"):
+        if view in ("both", o):
+            rows = ps["tables"].get(f"gains-{o}")
+            if rows is None:
+                bad.append(f"gains-{o} table not on the page ({list(ps['tables'])})")
+            else:
+                bad += gains_mismatches(rows, comp.gains(o), o)
+    return bad
+
+
+_CACHE: dict = {}
+
+
+def _computed(scen) -> Computed:
+    if scen not in _CACHE:
+        _CACHE.clear()
+        _CACHE[scen] = Computed(scen)
+    return _CACHE[scen]
+
+
+def wait_until(predicate, timeout=TIMEOUT_S, interval=0.05):
+    """Poll ``predicate`` until it returns a falsy value (no mismatches); return its last value."""
+    deadline = time.monotonic() + timeout
+    while True:
+        result = predicate()
+        if not result or time.monotonic() > deadline:
+            return result
+        time.sleep(interval)
+
+
+def assert_screen_matches(page, what: str):
+    bad = wait_until(lambda: screen_mismatches(page))
+    assert not bad, f"after {what}:\n  " + "\n  ".join(bad)
+
+
+class Checker:
+    """Checks the screen after each step and reports every step's differences at the end."""
+
+    def __init__(self, page):
+        self.page, self.failures = page, []
+
+    def __call__(self, what: str):
+        bad = wait_until(lambda: screen_mismatches(self.page))
+        self.record(what, bad)
+
+    def record(self, what, bad):
+        if bad:
+            self.failures.append(f"after {what}:\n    " + "\n    ".join(bad))
+
+    def assert_clean(self):
+        assert not self.failures, "\n".join(self.failures)
+
+
+# -- the page -------------------------------------------------------------------------------
+@pytest.fixture
+def page(app_server, browser):
+    base, _ = app_server
+    ctx = browser.new_context(viewport={"width": 1366, "height": 768})
+    ctx.set_default_timeout(TIMEOUT_S * 1000)
+    p = ctx.new_page()
+    p.base = base
+    errors = []
+    p.on("pageerror", lambda e: errors.append(str(e)))
+    p.errors = errors
+    try:
+        yield p
+    finally:
+        ctx.close()
+
+
+def _open(page, query=""):
+    page.goto(f"{page.base}/app{query}")
+    page.wait_for_function("""() => window.Bokeh && Bokeh.documents.length > 0
+        && new URLSearchParams(location.search).has('view')""", timeout=TIMEOUT_S * 1000)
+
+
+#: States a lecture or an engineer reaches by a link: the paper's presets, a sampled loop that
+#: is unstable, a plant in physical units, a link with bad fields.
+LINKS = {
+    "paper R0=0.2": "?inertia_ratio=0.2",
+    "paper R0=1": "",
+    "paper R0=2": "?inertia_ratio=2",
+    "paper R0=5": "?inertia_ratio=5",
+    "sampled unstable": "?sample_time=0.05",
+    "physical units": ("?J_total=2.5&K_s=4000&t_end=2&disturbance_time=1&ref_step=10"
+                       "&disturbance_step=20&torque_limit=200"),
+    "bad link": "?inertia_ratio=abc&err_JL=0.3&torque_limit=-3",
+}
+
+
+@pytest.mark.parametrize("name", list(LINKS))
+def test_a_fresh_link_shows_the_computed_values(page, name):
+    _open(page, LINKS[name])
+    assert_screen_matches(page, f"opening {name!r}")
+    assert page.errors == []
+
+
+def _handle(page, label):
+    group = page.locator(".bk-input-group", has=page.locator(".bk-slider-title",
+                                                             has_text=label))
+    return group.locator(".noUi-handle")
+
+
+def _press(page, label, key="ArrowRight", times=1):
+    h = _handle(page, label)
+    h.focus()
+    for _ in range(times):
+        h.press(key)
+
+
+def _url(page):
+    return dict(parse_qsl(urlparse(page.url).query, keep_blank_values=True))
+
+
+def _wait_url(page, key, want):
+    """Wait until the URL's ``key`` satisfies ``want`` (a value or a predicate); False if never."""
+    ok = want if callable(want) else (lambda v: v == want)
+    return not wait_until(lambda: not ok(_url(page).get(key)))
+
+
+def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
+    check = Checker(page)
+    _open(page)
+    check("opening the page")
+
+    _press(page, "Inertia ratio R0")                    # a slider key press: log10 step 0.01
+    if not _wait_url(page, "inertia_ratio", lambda v: abs(float(v) - 10 ** 0.01) < 3e-3):
+        check.record("a key press on the R0 slider", [f"URL R0 = {_url(page)['inertia_ratio']}"])
+    check("a key press on the R0 slider")
+
+    box = _handle(page, "Load inertia error").bounding_box()   # a drag
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(box["x"] - 40, box["y"] + box["height"] / 2, steps=8)
+    page.mouse.up()
+    if not _wait_url(page, "err_JL", lambda v: v != "0.2"):
+        check.record("a drag", ["URL err_JL did not change"])
+    check("dragging the load-inertia-error slider")
+
+    spin = page.locator(".bk-input-group", has=page.locator("label", has_text="Shaft stiffness K_s"))
+    spin.locator("input").fill("1.5")                   # typing in a spinner
+    spin.locator("input").press("Enter")
+    if not _wait_url(page, "K_s", "1.5"):
+        check.record('typing K_s', [f"URL: {_url(page)}"])
+    check("typing K_s = 1.5")
+
+    page.locator("select").filter(has_text="Paper R0 = 0.2").first.select_option(
+        "Paper R0 = 0.2")                               # a preset
+    if not _wait_url(page, "inertia_ratio", "0.2"):
+        check.record('the preset', [f"URL: {_url(page)}"])
+    check("the preset 'Paper R0 = 0.2'")
+
+    page.locator(".bk-tab", has_text="Frequency responses").first.click()   # a sub-tab switch
+    _press(page, "Motor inertia error", "ArrowLeft", 2)
+    if not _wait_url(page, "err_JM", "0.08"):
+        check.record('the frequency-tab change', [f"URL: {_url(page)}"])
+    page.locator(".bk-tab", has_text="Time responses").first.click()
+    check("a change while the frequency tab was open")
+
+    page.locator(".bk-tab", has_text="Variants").first.click()   # another top-level tab
+    _press(page, "Shaft stiffness error", "ArrowRight", 3)
+    if not _wait_url(page, "err_Ks", "-0.07"):
+        check.record('the Variants-tab change', [f"URL: {_url(page)}"])
+    page.locator(".bk-tab", has_text="Compare").first.click()
+    check("a change while the Variants tab was open")
+
+    params = tmp_path / "lecture.json"                  # a JSON import
+    params.write_text(json.dumps({"inertia_ratio": 3.0, "err_JL": -0.25}))
+    page.locator(".bk-tab", has_text="Export / import").first.click()
+    page.locator("input[type=file]").first.set_input_files(str(params))
+    if not _wait_url(page, "inertia_ratio", "3.0"):
+        check.record('the import', [f"URL: {_url(page)}"])
+    page.locator(".bk-tab", has_text="Compare").first.click()
+    check("importing a parameter file")
+
+    page.locator(".bk-tab", has_text="Robustness map").first.click()   # a map-cell click
+    page.locator("select").filter(has_text="30").first.select_option("10")
+    page.get_by_role("button", name="Compute maps").click()
+    page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
+        'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""",
+                           timeout=TIMEOUT_S * 1000)
+    before = _url(page)
+    canvas = page.locator(".bk-Figure:visible").first
+    box = canvas.bounding_box()
+    page.mouse.click(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.6)
+    page.wait_for_function("(r) => new URLSearchParams(location.search).get('inertia_ratio') !== r",
+                           arg=before["inertia_ratio"], timeout=TIMEOUT_S * 1000)
+    check("clicking a robustness-map cell")
+    check.assert_clean()
+    assert page.errors == []
