@@ -4,15 +4,13 @@ import logging
 import panel as pn
 from bokeh.models import CustomJS
 
+from twomass_app.compat import PAINT_SHIMS_JS
 from twomass_app.dashboard import Dashboard, release_memory
-from twomass_app.figures import PAINT_SHIMS_JS
 
 pn.extension("mathjax", notifications=False)   # the Theory tab's equations, served locally
 logging.getLogger("twomass.app").setLevel(logging.INFO)
 
-dashboard = Dashboard()
-if pn.state.session_args:
-    dashboard.load_query(pn.state.session_args)
+dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing
 pn.state.onload(dashboard.page_loaded)
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=PAINT_SHIMS_JS))
 pn.state.on_session_destroyed(release_memory)

@@ -144,7 +144,7 @@ def test_page_loads_clean_local_only_and_url_has_full_state(app_page, query_keys
             assert float(d[k]) == getattr(default, k), k
     _assert_page_matches(app_page, default.replace(observer="fast"), "time_fast")
     _assert_page_matches(app_page, default.replace(observer="slow"), "time_slow")
-    # the paint shim is in place once the document is ready (figures.PAINT_SHIMS_JS)
+    # the paint shim is in place once the document is ready (compat.PAINT_SHIMS_JS)
     app_page.page.wait_for_function("""() => Bokeh.require("core/dom").InlineStyleSheet
         .prototype._update.toString().includes("textContent !== css")""", timeout=TIMEOUT_MS)
     app_page.assert_clean()
@@ -233,7 +233,7 @@ def test_shared_link_reproduces_state_and_survives_reload(app_page, query_keys, 
         ("0.2", "-0.3", "0.02", "off", "both")
     url = app_page.page.url
     # no notice for a good link
-    assert app_page.page.locator(".alert", has_text="Ignored").count() == 0
+    assert app_page.page.locator("[role=alert]", has_text="link").count() == 0
 
     app_page.page.reload(timeout=TIMEOUT_MS)       # reload of the full URL
     app_page.wait_loaded(query_keys)
@@ -247,10 +247,10 @@ def test_shared_link_reproduces_state_and_survives_reload(app_page, query_keys, 
 def test_bad_link_shows_notice_and_applies_good_fields(app_page, query_keys, app_server):
     app_page.open("?inertia_ratio=abc&err_JL=0.3&foo=1", keys=query_keys)
     p = app_page.page
-    alert = p.locator(".alert", has_text="inertia_ratio")
+    alert = p.locator("[role=alert]", has_text="inertia_ratio")
     alert.wait_for(state="visible", timeout=TIMEOUT_MS)
     assert alert.is_visible()
-    text = alert.locator("p").inner_text()            # the text sits in the shadow DOM
+    text = alert.inner_text()                         # the text sits in the shadow DOM
     assert "inertia_ratio" in text and "foo" in text
     assert p.get_by_text("foo", exact=False).first.is_visible()
     d = dict(app_page.query())
@@ -266,9 +266,9 @@ def test_bad_link_shows_notice_and_applies_good_fields(app_page, query_keys, app
 def test_script_in_link_is_shown_as_text_not_run(app_page, query_keys, app_server):
     app_page.open("?view=%3Cscript%3Ealert(1)%3C/script%3E&err_JL=0.3", keys=query_keys)
     p = app_page.page
-    alert = p.locator(".alert", has_text="view=")
+    alert = p.locator("[role=alert]", has_text="view=")
     alert.wait_for(state="visible", timeout=TIMEOUT_MS)
-    assert "<script>alert(1)</script>" in alert.locator("p").inner_text()   # shown literally
+    assert "<script>alert(1)</script>" in alert.inner_text()   # shown literally
     assert p.locator("script", has_text="alert(1)").count() == 0
     assert dict(app_page.query())["view"] == "both"
     assert dict(app_page.query())["err_JL"] == "0.3"

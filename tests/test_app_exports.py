@@ -172,7 +172,6 @@ def test_params_round_trip_random_states(ex, state_mod, states, data):
 
 
 BAD_FILES = [
-    ("", "not valid JSON"),
     ("not json", "not valid JSON"),
     ("{", "not valid JSON"),
     ('{"inertia_ratio": 1.0,}', "not valid JSON"),
@@ -189,11 +188,16 @@ BAD_FILES = [
 
 
 @pytest.mark.parametrize("text, words", BAD_FILES, ids=[f"bad{i}" for i in range(len(BAD_FILES))])
-def test_bad_parameter_files_give_a_notice_and_the_defaults(ex, state_mod, text, words):
+def test_bad_parameter_files_give_a_notice_and_no_values(ex, state_mod, text, words):
     values, notices = ex.params_from_json(text)
-    assert values == state_mod.DashboardState().values()
+    assert values == {}                     # nothing to apply: the state stays as it is
     assert len(notices) == 1 and words in notices[0], notices
-    assert "using the defaults" in notices[0]
+    assert notices[0].endswith("; nothing changed")
+
+
+@pytest.mark.parametrize("text", ["", b"", "  \n "])
+def test_an_empty_file_says_so(ex, text):
+    assert ex.params_from_json(text) == ({}, ["the file is empty; nothing changed"])
 
 
 def test_bad_fields_fall_back_one_by_one(ex, state_mod):
@@ -206,35 +210,29 @@ def test_bad_fields_fall_back_one_by_one(ex, state_mod):
     values, notices = ex.params_from_json(text)
     hi = state_mod.DashboardState.param["inertia_ratio"].bounds[1]
     assert values["inertia_ratio"] == hi                       # clamped, like a URL
-    assert values["err_JL"] == defaults["err_JL"]
-    assert values["backlash"] == defaults["backlash"]
-    assert values["view"] == defaults["view"]
     assert values["anti_windup"] is True                       # "1", like a URL
     assert values["slow_r"] is None                            # null / "p": r = p
     assert math.isinf(values["torque_limit"])                  # "OFF", like a URL
-    assert values["K_s"] == defaults["K_s"]                    # given twice
-    assert values["t_end"] == defaults["t_end"]                # missing
+    # bad, doubled and missing fields are not in the values: they keep the state's values
+    for k in ("err_JL", "backlash", "view", "K_s", "t_end"):
+        assert k not in values, k
+    assert set(values) == set(state_mod.QUERY_KEYS) - {"err_JL", "backlash", "view", "K_s",
+                                                        "t_end"}
     joined = " | ".join(notices)
-    for word in ("inertia_ratio", "err_JL", "backlash", "view", "'extra'", "K_s given 2 times",
-                 "missing t_end"):
+    for word in ("inertia_ratio", "err_JL", "backlash", "view", "'extra'", "K_s given 2 times"):
         assert word in joined, (word, notices)
-    assert len(notices) == 7
+    assert "using the default" not in joined
+    assert len(notices) == 6
     # notices show user text only truncated and quoted (as for URLs)
     _, notes = ex.params_from_json(json.dumps({"view": "<b>" + "x" * 500}))
     assert all(len(n) < 300 for n in notes)
-    state_mod.DashboardState(**values).scenario()              # valid, usable
 
 
-def test_non_finite_and_cross_field_conflicts(ex, state_mod):
-    defaults = state_mod.DashboardState().values()
-    values, notices = ex.params_from_json('{"err_JM": NaN, "ref_step": Infinity}')
-    assert values["err_JM"] == defaults["err_JM"] and values["ref_step"] == defaults["ref_step"]
+def test_non_finite_values_are_named_and_left_out(ex, state_mod):
+    values, notices = ex.params_from_json('{"err_JM": NaN, "ref_step": Infinity, "err_JL": 0.3}')
+    assert values == {"err_JL": 0.3}
     assert any("err_JM" in n and "not finite" in n for n in notices)
-    # each field valid alone, not together: r/p = 50 admits no slow design
-    values, notices = ex.params_from_json('{"inertia_ratio": 1.0, "slow_r": 100.0}')
-    assert values["slow_r"] is None and values["inertia_ratio"] == 1.0
-    assert any(n.startswith("slow_r=100.0 ignored") for n in notices), notices
-    tm.Scenario(**{k: values[k] for k in state_mod.FIELDS})
+    assert any("ref_step" in n and "not finite" in n for n in notices)
 
 
 # -- gains -----------------------------------------------------------------------------
@@ -418,9 +416,10 @@ def test_import_widget_applies_values_and_notices(ex, other_case):
 
     state, _ = other_case
     calls = []
-    w = ex.import_widget(lambda values, notices: calls.append((values, notices)))
+    w = ex.import_widget(lambda values, notices, name: calls.append((values, notices, name)))
     assert isinstance(w, pn.widgets.FileInput) and w.accept == ".json"
-    w.value = ex.params_json(state.values()).encode()
-    assert calls == [(state.values(), [])]
-    w.value = b"{broken"
-    assert len(calls) == 2 and calls[1][1] and "not valid JSON" in calls[1][1][0]
+    w.param.update(value=ex.params_json(state.values()).encode(), filename="lecture.json")
+    assert calls == [(state.values(), [], "lecture.json")]
+    w.param.update(value=b"{broken", filename="broken.json")
+    assert len(calls) == 2 and calls[1][0] == {} and "not valid JSON" in calls[1][1][0]
+    assert calls[1][2] == "broken.json"

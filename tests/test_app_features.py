@@ -45,18 +45,30 @@ def test_variants_table_rows_are_the_simulations_of_each_variant(dash):
     from twomass_app.dashboard import MAIN_TABS
 
     dash.main_tabs.active = MAIN_TABS.index("Variants")
-    data = dash.variants_source.data
-    k = data["variant"].index("Yuki: H = √5")
+    rows = _table_rows(dash.variants_table.object)
+    header = rows.pop(0)
+    fast_os, slow_os = header.index("fast: overshoot"), header.index("slow: overshoot")
     yuki = tm.simulate(dash.state.scenario("fast").replace(fast_H=math.sqrt(5)))
-    assert data["fast_overshoot"][k] == f"{yuki.metrics['overshoot']:.1%}"
-    k = data["variant"].index("I-P reference path")
+    assert rows[_row(rows, "Yuki: H = √5")][fast_os] == f"{yuki.metrics['overshoot']:.1%}"
     ip = tm.simulate(dash.state.scenario("slow").replace(reference_path="ip"))
-    assert data["slow_overshoot"][k] == f"{ip.metrics['overshoot']:.1%}"
+    assert rows[_row(rows, "I-P reference path")][slow_os] == f"{ip.metrics['overshoot']:.1%}"
     dash.state.err_JL = -0.2                              # recomputed while the tab is open
-    data = dash.variants_source.data
-    k = data["variant"].index("as set")
+    rows = _table_rows(dash.variants_table.object)[1:]
     now = tm.simulate(dash.state.scenario("fast"))
-    assert data["fast_overshoot"][k] == f"{now.metrics['overshoot']:.1%}"
+    assert rows[_row(rows, "as set")][fast_os] == f"{now.metrics['overshoot']:.1%}"
+
+
+def _table_rows(text):
+    """Cell texts of an HTML table (header row first)."""
+    import html
+    import re
+
+    return [[html.unescape(c) for c in re.findall(r"<t[hd][^>]*>(.*?)</t[hd]>", tr)]
+            for tr in re.findall(r"<tr>(.*?)</tr>", text)]
+
+
+def _row(rows, label):
+    return [r[0] for r in rows].index(label)
 
 
 def test_imported_parameter_file_applies_like_a_link(dash):
@@ -66,11 +78,42 @@ def test_imported_parameter_file_applies_like_a_link(dash):
     values.update(inertia_ratio=5.0, fast_H=math.sqrt(5), reference_path="ip",
                   torque_limit=math.inf, view="slow")
     text = exports.params_json(values)
-    notices = dash.apply_values(*exports.params_from_json(text))
+    notices = dash.import_values(*exports.params_from_json(text), "lecture.json")
     assert notices == []
     assert dash.state.values() == values
-    notices = dash.apply_values(*exports.params_from_json('{"inertia_ratio": "abc"}'))
+    notices = dash.import_values(*exports.params_from_json('{"inertia_ratio": "abc"}'), "x.json")
     assert any("inertia_ratio" in n for n in notices) and dash.notice.visible
+    assert dash.state.values() == values
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("hello, not JSON", "not valid JSON"), ("[1, 2]", "JSON object"), ("", "empty"),
+    (b"\xff\xfe", "UTF-8")])
+def test_a_file_that_cannot_be_read_changes_nothing_and_says_why(dash, text, reason):
+    from twomass_app import exports
+
+    dash.state.param.update(inertia_ratio=3.0, err_JM=-0.2, backlash=0.0)
+    before = dash.state.values()
+    data = dict(dash.figs["fast"].time.data)
+    notices = dash.import_values(*exports.params_from_json(text), "lecture.json")
+    assert dash.state.values() == before
+    assert dash.figs["fast"].time.data["omega_L"] is data["omega_L"]     # nothing recomputed
+    assert len(notices) == 1
+    assert notices[0].startswith("In the file 'lecture.json': ") and reason in notices[0]
+    assert "nothing changed" in notices[0] and "link" not in notices[0]
+    assert "lecture.json" in dash.notice.object and dash.notice.visible
+
+
+def test_a_file_sets_only_its_valid_fields_and_conflicts_keep_the_current_value(dash):
+    from twomass_app import exports
+
+    dash.state.param.update(inertia_ratio=3.0, t_end=100.0, disturbance_time=80.0)
+    before = dash.state.values()
+    # err_JL valid; t_end = 60 conflicts with the current load-step time 80: kept at 100
+    notices = dash.import_values(*exports.params_from_json('{"err_JL": -0.1, "t_end": 60}'),
+                                 "partial.json")
+    assert dash.state.values() == {**before, "err_JL": -0.1}
+    assert len(notices) == 1 and "t_end=60 refused" in notices[0] and "kept 100" in notices[0]
 
 
 def test_sampled_time_gives_the_discrete_bode_below_nyquist(dash):
@@ -105,10 +148,12 @@ def _document(dash):
 def test_first_document_holds_only_the_open_tabs_and_tabs_join_when_opened(dash):
     doc = _document(dash)
     names = {m.name for m in doc.models if getattr(m, "name", None)}
-    assert {"time_fast", "time_slow", "gains_fast", "gains_slow"} <= names
+    assert {"time_fast", "time_slow"} <= names
+    assert {"gains-fast", "gains-slow"} <= _tables(doc)
     # Compare -> Time responses is open: no Bode, pole, CDM, map or variants models yet
     assert not names & {"freq_fast", "freq_slow", "poles_real_fast", "cdm_a_real_slow",
-                        "robustness_fast", "variants"}
+                        "robustness_fast"}
+    assert "variants" not in _tables(doc)
     assert len(doc.models) < 450, len(doc.models)          # was 1183 with every tab built
     assert all(not dash.figs[o].built(g) for o in ("fast", "slow")
                for g in ("freq", "poles", "cdm"))
@@ -121,16 +166,17 @@ def test_first_document_holds_only_the_open_tabs_and_tabs_join_when_opened(dash)
     np.testing.assert_allclose(dash.figs["slow"].freq.data["bare_db"],
                                20 * np.log10(np.abs(fr["plant_bare"])), rtol=1e-5, atol=1e-5)
     dash.main_tabs.active = 2                                # Variants
-    assert "variants" in {m.name for m in doc.models if getattr(m, "name", None)}
-    assert len(dash.variants_source.data["variant"]) > 3
+    assert "variants" in _tables(doc)
+    assert dash.variants_table.object.count("<tr>") > 4
 
 
-def test_bound_widgets_skip_panels_server_debounce(dash):
-    from twomass_app.dashboard import SERVER_DEBOUNCE_MS
+def _tables(doc) -> set:
+    """data-table names of the HTML tables in a document."""
+    import html
+    import re
 
-    assert SERVER_DEBOUNCE_MS == 0
-    assert len(dash._bindings) > 20
-    assert all(w._debounce == SERVER_DEBOUNCE_MS for w, _, _ in dash._bindings)
+    return {name for m in doc.models if type(m).__name__ == "HTML"
+            for name in re.findall(r'data-table="([^"]+)"', html.unescape(m.text or ""))}
 
 
 def _fit(dash, cols):

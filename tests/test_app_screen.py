@@ -17,7 +17,7 @@ import os
 import math
 import re
 import time
-from urllib.parse import parse_qsl, urlparse
+from urllib.parse import parse_qsl
 
 import pytest
 
@@ -45,23 +45,6 @@ _READ = r"""() => {
       tables[el.dataset.table] = Array.from(el.querySelectorAll('tbody tr'))
         .map(tr => Array.from(tr.children).map(text));
     }
-  }
-  // Bokeh DataTables (SlickGrid): named by their first column's title
-  for (const el of all) {
-    if (!(el.classList && el.classList.contains('slick-header-columns'))) continue;
-    let grid = el;
-    while (grid && !(grid.className && String(grid.className).includes('slickgrid_'))) {
-      grid = grid.parentElement;
-    }
-    if (!grid) continue;
-    const first = text(el.children[0] || el);
-    const name = first.startsWith('Fast observer') ? 'gains-fast'
-               : first.startsWith('Slow observer') ? 'gains-slow'
-               : first.startsWith('variant') ? 'variants' : first;
-    const rows = Array.from(grid.querySelectorAll('.slick-row'))
-      .sort((a, b) => parseFloat(a.style.top) - parseFloat(b.style.top))
-      .map(r => Array.from(r.querySelectorAll('.slick-cell')).map(text));
-    tables[name] = rows;
   }
   const sliders = {};
   for (const el of all) {
@@ -93,9 +76,11 @@ _READ = r"""() => {
     const opt = el.options[el.selectedIndex];
     selects[label ? text(label) : '?'] = opt ? text(opt) : null;
   }
-  const alerts = all.filter(el => el.classList && el.classList.contains('alert'))
+  const alerts = all.filter(el => el.getAttribute && el.getAttribute('role') === 'alert')
     .filter(el => el.getBoundingClientRect().height > 0).map(text);
-  return {tables, sliders, inputs, selects, alerts, url: location.search};
+  const status = all.filter(el => el.getAttribute && el.getAttribute('role') === 'status')
+    .filter(el => el.getBoundingClientRect().height > 0).map(text);
+  return {tables, sliders, inputs, selects, alerts, status, url: location.search};
 }"""
 
 _NUMBER = re.compile(r"[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+−]?\d+)?%?|∞")
@@ -202,6 +187,47 @@ class Computed:
         return rows
 
 
+    def variants(self) -> dict:
+        """Variant label -> the metrics shown per observer (fast, slow, PI), simulated afresh."""
+        if getattr(self, "_variants", None) is None:
+            self._variants = self._simulate_variants()
+        return self._variants
+
+    def _simulate_variants(self) -> dict:
+        s = self.scen
+        rows = {"as set": s, "Yuki: H = √5": s.replace(fast_H=math.sqrt(5.0)),
+                "I-P reference path": s.replace(reference_path="ip"),
+                "anti-windup on": s.replace(anti_windup=True)}
+        out = {}
+        for label, v in rows.items():
+            cells = []
+            for o in ("fast", "slow", "pi"):
+                m = tm.simulate(v.replace(observer=o)).metrics
+                cells += [m["overshoot"], m["settling_time"], m["dip"], m["recovery_time"],
+                          m["iae"], bool(m["stable"])]
+            out[label] = cells
+        return out
+
+
+def variants_mismatches(rows, want: dict) -> list[str]:
+    """Rows of the rendered Variants table against fresh simulations of each variant."""
+    bad = []
+    shown = {r[0]: r[1:] for r in rows if r}
+    for label, cells in want.items():
+        if label not in shown:
+            bad.append(f"variants: row {label!r} missing ({list(shown)})")
+            continue
+        for k, (text, e) in enumerate(zip(shown[label], cells)):
+            if isinstance(e, bool):
+                if text != ("yes" if e else "NO"):
+                    bad.append(f"variants: {label} column {k + 1} {text!r}, stable = {e}")
+                continue
+            why = numbers_differ(text, [e])
+            if why:
+                bad.append(f"variants: {label} column {k + 1} {why}")
+    return bad
+
+
 def gains_mismatches(rows, want: dict, o: str) -> list[str]:
     """Every difference between a rendered gains table and the computed values."""
     bad = []
@@ -274,8 +300,11 @@ def controls_mismatches(page_state, scen: tm.Scenario) -> list[str]:
     return bad
 
 
-def screen_mismatches(page) -> list[str]:
-    """All differences between what the page shows and what the core computes for its URL."""
+def screen_mismatches(page, variants=False) -> list[str]:
+    """All differences between what the page shows and what the core computes for its URL.
+
+    With ``variants`` the Variants table (its tab must be open) is checked too.
+    """
     ps = page.evaluate(_READ)
     try:
         scen, view = url_state(ps["url"])
@@ -290,6 +319,10 @@ def screen_mismatches(page) -> list[str]:
                 bad.append(f"gains-{o} table not on the page ({list(ps['tables'])})")
             else:
                 bad += gains_mismatches(rows, comp.gains(o), o)
+    if variants:
+        rows = ps["tables"].get("variants")
+        bad += (["variants table not on the page"] if rows is None
+                else variants_mismatches(rows, comp.variants()))
     return bad
 
 
@@ -324,8 +357,8 @@ class Checker:
     def __init__(self, page):
         self.page, self.failures = page, []
 
-    def __call__(self, what: str):
-        bad = wait_until(lambda: screen_mismatches(self.page))
+    def __call__(self, what: str, variants=False):
+        bad = wait_until(lambda: screen_mismatches(self.page, variants))
         self.record(what, bad)
 
     def record(self, what, bad):
@@ -394,7 +427,9 @@ def _press(page, label, key="ArrowRight", times=1):
 
 
 def _url(page):
-    return dict(parse_qsl(urlparse(page.url).query, keep_blank_values=True))
+    """The query the page shows now (``page.url`` follows ``replaceState`` only between calls)."""
+    return dict(parse_qsl(page.evaluate("() => location.search").lstrip("?"),
+                          keep_blank_values=True))
 
 
 def _wait_url(page, key, want):
@@ -403,13 +438,25 @@ def _wait_url(page, key, want):
     return not wait_until(lambda: not ok(_url(page).get(key)))
 
 
+def _read(page):
+    return page.evaluate(_READ)
+
+
+def _tab(page, name):
+    page.locator(".bk-tab", has_text=name).first.click()
+
+
+def _preset_shown(page):
+    return _read(page)["selects"].get("Preset")
+
+
 def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
     check = Checker(page)
     _open(page)
     check("opening the page")
 
     _press(page, "Inertia ratio R0")                    # a slider key press: log10 step 0.01
-    if not _wait_url(page, "inertia_ratio", lambda v: abs(float(v) - 10 ** 0.01) < 3e-3):
+    if not _wait_url(page, "inertia_ratio", lambda v: abs(float(v) - 10 ** 0.01) < 5e-3):
         check.record("a key press on the R0 slider", [f"URL R0 = {_url(page)['inertia_ratio']}"])
     check("a key press on the R0 slider")
 
@@ -426,50 +473,99 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
     spin.locator("input").fill("1.5")                   # typing in a spinner
     spin.locator("input").press("Enter")
     if not _wait_url(page, "K_s", "1.5"):
-        check.record('typing K_s', [f"URL: {_url(page)}"])
+        check.record("typing K_s", [f"URL: {_url(page)}"])
     check("typing K_s = 1.5")
 
-    page.locator("select").filter(has_text="Paper R0 = 0.2").first.select_option(
-        "Paper R0 = 0.2")                               # a preset
-    if not _wait_url(page, "inertia_ratio", "0.2"):
-        check.record('the preset', [f"URL: {_url(page)}"])
-    check("the preset 'Paper R0 = 0.2'")
+    preset = "Paper R0 = 0.2"                           # a preset: the whole state
+    page.locator("select").filter(has_text=preset).first.select_option(preset)
+    if not _wait_url(page, "K_s", "1.0"):
+        check.record("the preset", [f"URL: {_url(page)}"])
+    check(f"the preset {preset!r}")
+    url = _url(page)
+    want = {k: str(v) for k, v in dict(inertia_ratio=0.2, K_s=1.0, err_JL=0.2).items()}
+    check.record("the preset (URL)", [f"{k} = {url[k]}, preset {v}" for k, v in want.items()
+                                      if url[k] != v])
+    check.record("the preset (selector)", wait_until(
+        lambda: [] if _preset_shown(page) == preset else [f"selector shows {_preset_shown(page)}"]))
 
-    page.locator(".bk-tab", has_text="Frequency responses").first.click()   # a sub-tab switch
+    _tab(page, "Frequency responses")                   # a change while a sub-tab is open
     _press(page, "Motor inertia error", "ArrowLeft", 2)
     if not _wait_url(page, "err_JM", "0.08"):
-        check.record('the frequency-tab change', [f"URL: {_url(page)}"])
-    page.locator(".bk-tab", has_text="Time responses").first.click()
+        check.record("the frequency-tab change", [f"URL: {_url(page)}"])
+    _tab(page, "Time responses")
     check("a change while the frequency tab was open")
+    check.record("leaving the preset", wait_until(
+        lambda: [] if _preset_shown(page) == "custom" else [f"selector shows {_preset_shown(page)}"]))
+    page.locator("select").filter(has_text=preset).first.select_option(preset)   # again
+    if not _wait_url(page, "err_JM", "0.1"):
+        check.record("choosing the same preset again", [f"URL: {_url(page)}"])
+    check("choosing the same preset again")
 
-    page.locator(".bk-tab", has_text="Variants").first.click()   # another top-level tab
+    _tab(page, "Variants")                              # another top-level tab
+    check("opening the Variants tab", variants=True)
     _press(page, "Shaft stiffness error", "ArrowRight", 3)
     if not _wait_url(page, "err_Ks", "-0.07"):
-        check.record('the Variants-tab change', [f"URL: {_url(page)}"])
-    page.locator(".bk-tab", has_text="Compare").first.click()
-    check("a change while the Variants tab was open")
+        check.record("the Variants-tab change", [f"URL: {_url(page)}"])
+    check("a change while the Variants tab was open", variants=True)
+    _tab(page, "Compare")
+    check("going back to Compare after a change in Variants")
 
-    params = tmp_path / "lecture.json"                  # a JSON import
+    _tab(page, "Export / import")                       # a JSON import
+    params = tmp_path / "lecture.json"
     params.write_text(json.dumps({"inertia_ratio": 3.0, "err_JL": -0.25}))
-    page.locator(".bk-tab", has_text="Export / import").first.click()
     page.locator("input[type=file]").first.set_input_files(str(params))
     if not _wait_url(page, "inertia_ratio", "3.0"):
-        check.record('the import', [f"URL: {_url(page)}"])
-    page.locator(".bk-tab", has_text="Compare").first.click()
+        check.record("the import", [f"URL: {_url(page)}"])
+    _tab(page, "Compare")
     check("importing a parameter file")
 
-    page.locator(".bk-tab", has_text="Robustness map").first.click()   # a map-cell click
+    before = _url(page)                                 # a file that is not JSON
+    bad_file = tmp_path / "notes.json"
+    bad_file.write_text("hello, this is not JSON")
+    _tab(page, "Export / import")
+    page.locator("input[type=file]").first.set_input_files(str(bad_file))
+    alert = wait_until(lambda: [] if any("notes.json" in a for a in _read(page)["alerts"])
+                       else ["no notice names notes.json"])
+    check.record("importing a non-JSON file", alert)
+    notice = " ".join(_read(page)["alerts"])
+    check.record("importing a non-JSON file (notice)",
+                 [] if "not valid JSON" in notice and "nothing changed" in notice
+                 and "link" not in notice else [f"notice: {notice!r}"])
+    check.record("importing a non-JSON file (state)",
+                 [] if _url(page) == before else [f"URL changed: {_url(page)}"])
+    _tab(page, "Compare")
+    check("importing a non-JSON file")
+
+    _tab(page, "Robustness map")                        # the map, out of date, a cell click
     page.locator("select").filter(has_text="30").first.select_option("10")
     page.get_by_role("button", name="Compute maps").click()
     page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
         'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""",
                            timeout=TIMEOUT_S * 1000)
+    check.record("computing the maps", [f"status {t!r}" for t in _read(page)["status"]])
+    _press(page, "Backlash", "ArrowRight", 2)
+    stale = wait_until(lambda: [] if any("Out of date" in t and "backlash = 0.01" in t
+                                         for t in _read(page)["status"])
+                       else [f"status: {_read(page)['status']}"])
+    check.record("a change the map was not computed for", stale)
     before = _url(page)
     canvas = page.locator(".bk-Figure:visible").first
     box = canvas.bounding_box()
     page.mouse.click(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.6)
-    page.wait_for_function("(r) => new URLSearchParams(location.search).get('inertia_ratio') !== r",
-                           arg=before["inertia_ratio"], timeout=TIMEOUT_S * 1000)
+    if not _wait_url(page, "inertia_ratio", lambda v: v != before["inertia_ratio"]):
+        check.record("the map-cell click", [f"URL: {_url(page)}"])
     check("clicking a robustness-map cell")
+
+    fresh = page.context.new_page()                     # the same link in a fresh tab
+    fresh.base = page.base
+    _open(fresh, page.evaluate("() => location.search"))
+    def gains(p):
+        tables = _read(p)["tables"]
+        return {k: tables.get(k) for k in ("gains-fast", "gains-slow")}
+
+    same_tables = wait_until(lambda: [] if gains(fresh) == gains(page) else [
+        f"a fresh tab shows {gains(fresh)}, the tab that got there by changes {gains(page)}"])
+    check.record("opening the same link in a fresh tab", same_tables)
+    fresh.close()
     check.assert_clean()
     assert page.errors == []

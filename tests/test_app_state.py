@@ -192,8 +192,9 @@ GOOD_CASES = [
 def _check_notice_html(dash):
     html_text = dash.notice.object
     assert "<script" not in html_text.lower()
-    # only the separator tag is raw HTML
-    assert "<" not in html_text.replace("<br>", "")
+    # only the notice's own wrapper and paragraph tags are raw HTML
+    inner = html_text.replace('<div class="tm-notice" role="alert">', "").replace("</div>", "")
+    assert "<" not in inner.replace("<p>", "").replace("</p>", "")
 
 
 @pytest.mark.parametrize("query,names,expected", BAD_CASES, ids=[c[0] for c in BAD_CASES])
@@ -366,7 +367,7 @@ def test_sources_follow_state_and_are_never_rebuilt(dash_mod, compute_mod):
     # field by field, too
     dash.state.err_Ks = 0.05
     dash.state.backlash = 0.03
-    dash.state.slow_r = 2.0            # = the r slider's value (see the widget-sync bug below)
+    dash.state.slow_r = 2.0
     assert dash.state.slow_r == 2.0
     dash.state.view = "fast"
     _check_data(dash, compute_mod)
@@ -427,32 +428,27 @@ def test_invalid_slow_r_error_is_escaped(dash_mod, state_mod):
 
 
 # =====================================================================================
-# Known bugs (strict xfail: they start failing loudly once fixed, then drop the marker)
+# (f) values set by a link or from Python are kept (a control never writes back its own
+#     stale, clamped or rounded value)
 # =====================================================================================
-_WIDGET_SYNC_BUG = ("BUG app/twomass_app/dashboard.py Dashboard._sync_widgets: setting a custom "
-                    "widget (limit_off, r_default, r0_slider, clamped limit/r sliders) fires its "
-                    "watcher, which writes the widget's stale/clamped/rounded value back into the "
-                    "state")
-
-
 @pytest.mark.parametrize("query,name,expected", [
-    ("slow_r=2.5", "slow_r", 2.5),                 # got 2.0 (r slider's old value)
-    ("slow_r=0.05", "slow_r", 0.05),               # got 2.0
-    ("torque_limit=10", "torque_limit", 10.0),     # got 5.0 (slider end)
-    ("torque_limit=0.1", "torque_limit", 0.1),     # got 0.2 (slider start)
-    ("inertia_ratio=0.1234567", "inertia_ratio", 0.1234567),   # got 0.123457
+    ("slow_r=2.5", "slow_r", 2.5),                 # not the r slider's earlier value
+    ("slow_r=0.05", "slow_r", 0.05),               # below the slider's range
+    ("torque_limit=10", "torque_limit", 10.0),     # above the slider's range
+    ("torque_limit=0.1", "torque_limit", 0.1),     # below it
+    ("inertia_ratio=0.1234567", "inertia_ratio", 0.1234567),   # not rounded to the slider
 ])
-def test_bug_link_value_is_kept(dash_mod, query, name, expected):
+def test_link_value_is_kept(dash_mod, query, name, expected):
     dash = dash_mod.Dashboard()
     assert dash.load_query(query) == []
     assert getattr(dash.state, name) == expected
 
 
 @pytest.mark.parametrize("first,second", [
-    (dict(torque_limit=math.inf), dict(torque_limit=0.8)),   # got 1.2
-    (dict(), dict(slow_r=3.0)),                               # got 2.0
+    (dict(torque_limit=math.inf), dict(torque_limit=0.8)),   # not the slider's earlier 1.2
+    (dict(), dict(slow_r=3.0)),                               # not the slider's value
 ])
-def test_bug_value_set_from_python_is_kept(dash_mod, first, second):
+def test_value_set_from_python_is_kept(dash_mod, first, second):
     dash = dash_mod.Dashboard()
     if first:
         dash.state.param.update(**first)
@@ -462,7 +458,7 @@ def test_bug_value_set_from_python_is_kept(dash_mod, first, second):
 
 
 def test_value_set_from_python_is_kept_when_widgets_already_match(dash_mod):
-    """Control for the bug above: without a checkbox flip or clamping the value is kept."""
+    """Without a checkbox flip or a value outside a slider's range, too."""
     dash = dash_mod.Dashboard()
     dash.state.torque_limit = 0.8
     assert dash.state.torque_limit == 0.8
@@ -471,7 +467,7 @@ def test_value_set_from_python_is_kept_when_widgets_already_match(dash_mod):
     assert dash.state.slow_r == 4.0
 
 
-def test_bug_load_query_on_non_default_state_leaves_valid_state(dash_mod):
+def test_load_query_on_non_default_state_leaves_valid_state(dash_mod):
     dash = dash_mod.Dashboard()
     dash.state.param.update(t_end=100.0, disturbance_time=80.0)
     dash.load_query("t_end=30&disturbance_time=50")

@@ -18,10 +18,11 @@ __all__ = ["TwoMassPlant", "DisturbanceObserver", "FastDesign", "SlowDesign", "P
            "design_fast", "design_slow", "design_pi", "ClosedLoop", "Margins", "closed_loop",
            "cdm"]
 
-from .scenario import Scenario  # noqa: E402
+from .scenario import Scenario, ScenarioError  # noqa: E402
 from .simulate import SimResult, compute_metrics, simulate, simulate_batch, warmup  # noqa: E402
 
-__all__ += ["Scenario", "SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup"]
+__all__ += ["Scenario", "ScenarioError", "SimResult", "simulate", "simulate_batch", "compute_metrics",
+            "warmup"]
 
 from . import sampled  # noqa: E402
 from .robustness import RobustnessMap, robustness_map  # noqa: E402

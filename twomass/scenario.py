@@ -16,7 +16,8 @@ from typing import Any, Mapping
 from ._validate import check_range
 from .loops import REFERENCE_PATHS
 
-__all__ = ["Scenario", "BOUNDS", "OBSERVERS", "REFERENCE_PATHS", "CHOICES", "OPTIONAL"]
+__all__ = ["Scenario", "ScenarioError", "BOUNDS", "OBSERVERS", "REFERENCE_PATHS", "CHOICES",
+           "OPTIONAL"]
 
 #: Observer choices: fast (resonance ratio control), slow, plain PI baseline.
 OBSERVERS = ("fast", "slow", "pi")
@@ -52,6 +53,27 @@ BOUNDS: dict[str, tuple[float, float]] = {
 
 #: Most controller samples one run may take (t_end / sample_time).
 MAX_SAMPLES = 200_000
+
+
+class ScenarioError(ValueError):
+    """A field, or a combination of fields, that :class:`Scenario` refuses.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, naming the fields and their ranges.
+    fields : sequence of str
+        The fields involved, the likeliest culprit first (for a combination: the field whose
+        range depends on the others comes first).
+
+    Attributes
+    ----------
+    fields : tuple of str
+    """
+
+    def __init__(self, message: str, fields):
+        super().__init__(message)
+        self.fields = tuple(fields)
 
 
 @dataclass(frozen=True)
@@ -108,9 +130,9 @@ class Scenario:
 
     Raises
     ------
-    ValueError
-        Naming the field and its range, or the fields whose combination
-        admits no design.
+    ScenarioError
+        A ``ValueError`` naming the field and its range, or the fields whose
+        combination admits no design; its ``fields`` attribute lists them.
     """
 
     inertia_ratio: float = 1.0
@@ -140,22 +162,27 @@ class Scenario:
         for name, choices in CHOICES.items():
             value = getattr(self, name)
             if not isinstance(value, str) or value not in choices:
-                raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+                raise ScenarioError(f"{name} must be one of {choices}, got {value!r}", (name,))
         if not isinstance(self.anti_windup, bool):
-            raise ValueError(f"anti_windup must be True or False, got {self.anti_windup!r}")
+            raise ScenarioError(f"anti_windup must be True or False, got {self.anti_windup!r}",
+                                ("anti_windup",))
         for name, (lo, hi) in BOUNDS.items():
             value = getattr(self, name)
             if name in OPTIONAL and value is None:
                 continue
-            value = check_range(name, value, lo, hi, allow_inf=(name == "torque_limit"))
+            try:
+                value = check_range(name, value, lo, hi, allow_inf=(name == "torque_limit"))
+            except ValueError as exc:
+                raise ScenarioError(str(exc), (name,)) from None
             object.__setattr__(self, name, value)
         if self.disturbance_time > self.t_end:
-            raise ValueError(f"disturbance_time must be in [0, t_end = {self.t_end:g}], "
-                             f"got {self.disturbance_time!r}")
+            raise ScenarioError(f"disturbance_time must be in [0, t_end = {self.t_end:g}], "
+                                f"got {self.disturbance_time!r}", ("disturbance_time", "t_end"))
         if self.sample_time > 0 and (self.sample_time > self.t_end
                                      or self.t_end / self.sample_time > MAX_SAMPLES):
-            raise ValueError(f"sample_time must be 0 or in [t_end/{MAX_SAMPLES}, t_end] = "
-                             f"[{self.t_end / MAX_SAMPLES:g}, {self.t_end:g}], got {self.sample_time!r}")
+            raise ScenarioError(f"sample_time must be 0 or in [t_end/{MAX_SAMPLES}, t_end] = "
+                                f"[{self.t_end / MAX_SAMPLES:g}, {self.t_end:g}], "
+                                f"got {self.sample_time!r}", ("sample_time", "t_end"))
         _designs(*self._design_key())       # raises naming the fields that admit no design
 
     def _design_key(self) -> tuple:
@@ -283,19 +310,22 @@ def _designs(inertia_ratio, J_total, K_s, slow_r, indices=_MANABE, fast_H=None):
 
     plant = TwoMassPlant.normalized(inertia_ratio, J_total, K_s)
     g = "gamma1 = {:g}, gamma2 = {:g}, gamma3 = {:g}".format(*indices)
+    gammas = ("gamma1", "gamma2", "gamma3")
     try:
         fast = design_fast(plant, indices=indices, H=fast_H)
     except ValueError as exc:
         names = g if fast_H is None else f"fast_H = {fast_H:g} with " + g.rsplit(",", 1)[0]
-        raise ValueError(f"{names} admit no fast design: {exc}") from None
+        fields = gammas if fast_H is None else ("fast_H",) + gammas[:2]
+        raise ScenarioError(f"{names} admit no fast design: {exc}", fields) from None
     try:
         slow = design_slow(plant, r=slow_r, indices=indices)
     except ValueError as exc:
         if tuple(indices) == _MANABE and slow_r is not None:
-            names = f"slow_r = {slow_r:g} admits"
+            names, fields = f"slow_r = {slow_r:g} admits", ("slow_r", "inertia_ratio")
         else:
             names = g + ("" if slow_r is None else f" with slow_r = {slow_r:g}") + " admit"
-        raise ValueError(f"{names} no slow design: {exc}") from None
+            fields = gammas + (() if slow_r is None else ("slow_r", "inertia_ratio"))
+        raise ScenarioError(f"{names} no slow design: {exc}", fields) from None
     # the PI baseline at the fast design's speed: τ = γ_1 √γ_2 / ω_a (eqs. 21, 24)
     pi = design_pi(plant, tau=indices[0] * math.sqrt(indices[1]) / plant.omega_a,
                    indices=indices[:1])

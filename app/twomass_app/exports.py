@@ -29,7 +29,7 @@ import numpy as np
 import twomass as tm
 
 from .compute import OBSERVERS, Results, compute
-from .state import FIELDS, QUERY_KEYS, DashboardState, _format, parse_query, to_query
+from .state import QUERY_KEYS, DashboardState, _format, parse_query, to_query
 
 __all__ = ["FILENAMES", "MAX_JSON_BYTES", "TIME_UNITS", "export_buttons", "gains_csv",
            "html_report", "import_widget", "params_from_json", "params_json", "time_csv"]
@@ -172,35 +172,13 @@ def _as_text(value):
     return None
 
 
-def _defaults() -> dict:
-    return DashboardState().values()
-
-
-def _cross_check(values: dict, defaults: dict) -> list[str]:
-    """Fields that are valid one by one but not together fall back to their defaults."""
-    notices = []
-    while True:
-        fields = {k: values[k] for k in FIELDS}
-        try:
-            tm.Scenario(**fields)
-            return notices
-        except ValueError as exc:
-            msg = str(exc)
-            changed = [k for k in FIELDS if values[k] != defaults[k]]
-            if not changed:        # the defaults themselves are always valid; be safe anyway
-                return notices
-            named = sorted((k for k in changed if k in msg), key=msg.find)
-            bad = named[0] if named else changed[0]
-            notices.append(f"{bad}={values[bad]!r} ignored: {msg}; using the default")
-            values[bad] = defaults[bad]
-
-
 def params_from_json(text) -> tuple[dict, list[str]]:
     """Parameter values from a JSON parameter file, field by field, never raising.
 
     Each value is turned into its URL text and checked by :func:`state.parse_query` (so a
     file is validated exactly like a shared link: clamped into bounds or ignored, with a
-    notice); missing fields, unknown keys, duplicates and non-scalar values get notices too.
+    notice); unknown keys, duplicates and non-scalar values get notices too. A file that
+    cannot be read (not UTF-8, not JSON, not an object, too large) gives no values at all.
 
     Parameters
     ----------
@@ -210,38 +188,37 @@ def params_from_json(text) -> tuple[dict, list[str]]:
     Returns
     -------
     values, notices : dict, list of str
-        ``values`` holds *every* key of :data:`state.QUERY_KEYS` (``slow_r`` None for r = p,
-        ``torque_limit`` inf for no limit): the file's valid fields, the defaults for the rest
-        (also for fields that conflict with the others, e.g. a sample time too long for the
-        plant). ``notices`` names everything that was not taken as given.
+        ``values`` holds only the file's valid fields (``slow_r`` None for r = p,
+        ``torque_limit`` inf for no limit); the caller keeps every other field as it is and
+        checks the combination (``Dashboard.apply_values``). ``notices`` names everything that
+        was not taken as given, and says when nothing could be read.
     """
-    defaults = _defaults()
+    nothing = "; nothing changed"
     try:
         if isinstance(text, (bytes, bytearray, memoryview)):
             raw = bytes(text)
         elif isinstance(text, str):
             raw = text.encode("utf-8", errors="surrogatepass")
         else:
-            return defaults, [f"parameter file must be text, not {type(text).__name__}; "
-                              "using the defaults"]
+            return {}, [f"the content must be text, not {type(text).__name__}{nothing}"]
+        if not raw.strip():
+            return {}, [f"the file is empty{nothing}"]
         if len(raw) > MAX_JSON_BYTES:
-            return defaults, [f"parameter file is {len(raw) / 1024:.0f} kB, more than "
-                              f"{MAX_JSON_BYTES // 1024} kB; using the defaults"]
+            return {}, [f"the file is {len(raw) / 1024:.0f} kB, more than "
+                        f"{MAX_JSON_BYTES // 1024} kB{nothing}"]
         decoded = raw.decode("utf-8-sig")
         data = json.loads(decoded, object_pairs_hook=_Pairs, parse_constant=lambda c: c)
     except UnicodeDecodeError as exc:
-        return defaults, [f"parameter file is not UTF-8 text ({exc.reason}); using the defaults"]
+        return {}, [f"not UTF-8 text ({exc.reason}){nothing}"]
     except (ValueError, RecursionError) as exc:
         reason = exc.msg if isinstance(exc, json.JSONDecodeError) else type(exc).__name__
         where = (f" (line {exc.lineno}, column {exc.colno})"
                  if isinstance(exc, json.JSONDecodeError) else "")
-        return defaults, [f"parameter file is not valid JSON: {reason}{where}; "
-                          "using the defaults"]
+        return {}, [f"not valid JSON: {reason}{where}{nothing}"]
     if not isinstance(data, _Pairs):
         kind = {list: "an array", str: "a string", bool: "a boolean", type(None): "null",
                 int: "a number", float: "a number"}.get(type(data), type(data).__name__)
-        return defaults, [f"parameter file must hold a JSON object, not {kind}; "
-                          "using the defaults"]
+        return {}, [f"must hold a JSON object, not {kind}{nothing}"]
     grouped: dict[str, list] = {}
     for key, value in data:
         grouped.setdefault(key, []).append(value)
@@ -251,19 +228,12 @@ def params_from_json(text) -> tuple[dict, list[str]]:
         texts = [_as_text(v) for v in vals]
         if key in QUERY_KEYS and len(vals) == 1 and texts[0] is None:
             kind = "an object" if isinstance(vals[0], _Pairs) else "an array"
-            notices.append(f"{key} is {kind}, not a single value; using the default")
+            notices.append(f"{key} is {kind}, not a single value; kept as it is")
             continue
         query[key] = ["" if t is None else t for t in texts]
     values, parse_notes = parse_query(query)
-    notices += parse_notes
-    missing = [k for k in QUERY_KEYS if k not in grouped]
-    if missing:
-        notices.append(f"missing {', '.join(missing)}; using the default"
-                       + ("s" if len(missing) > 1 else ""))
-    full = dict(defaults)
-    full.update({k: v for k, v in values.items() if k in QUERY_KEYS})
-    notices += _cross_check(full, defaults)
-    return full, notices
+    notices += [n.replace("using the default", "kept as it is") for n in parse_notes]
+    return values, notices
 
 
 # -- gains ----------------------------------------------------------------------------------
@@ -546,14 +516,15 @@ def export_buttons(get_state: Callable[[], DashboardState],
     return pn.Row(*buttons, name="exports")
 
 
-def import_widget(apply_values: Callable[[dict, list], None]):
+def import_widget(apply_values: Callable[[dict, list, str | None], None]):
     """A file input for a parameter file written by :func:`params_json`.
 
     Parameters
     ----------
     apply_values : callable
-        Called as ``apply_values(values, notices)`` with the result of
-        :func:`params_from_json` whenever a file is chosen.
+        Called as ``apply_values(values, notices, filename)`` with the result of
+        :func:`params_from_json` and the file's name (None if the browser sent none) whenever
+        a file is chosen.
 
     Returns
     -------
@@ -570,11 +541,14 @@ def import_widget(apply_values: Callable[[dict, list], None]):
         data = event.new
         if data is None:
             return
+        name = widget.filename
         if isinstance(data, list):          # multiple=True was set by someone: first file
             data = data[0] if data else b""
+            name = name[0] if isinstance(name, list) and name else None
+        name = name if isinstance(name, str) and name else None
         values, notices = params_from_json(data)
         try:
-            apply_values(values, notices)
+            apply_values(values, notices, name)
         finally:
             widget.clear()     # empty the browser's input: the same file can be loaded again
 

@@ -17,27 +17,6 @@ DAMPING = (0.2, 0.5, 0.7)
 GROUPS = ("time", "freq", "poles", "cdm")
 
 
-#: On every paint each BokehJS renderer (line, axis, grid, title, span, ...) rewrites the
-#: ``<style>`` element that positions its DOM node (``InlineStyleSheet._update``), even when
-#: the text is the same; each rewrite invalidates the page's style, and the next text drawn
-#: (setting ``ctx.font``) or computed-style read forces a full style recalculation: ~24 of them
-#: per update, 20-30 ms. The shim skips rewrites that change nothing (the same result by
-#: construction). Run once the document is ready (``Document.js_on_event("document_ready",
-#: ...)``). A BokehJS internal (Bokeh is pinned in constraints.txt): if it is gone, a warning
-#: is logged and nothing else changes.
-PAINT_SHIMS_JS = """
-try {
-  const sheet = Bokeh.require("core/dom").InlineStyleSheet.prototype;
-  const update = sheet._update;
-  sheet._update = function (css) {
-    if (this.el.textContent !== css) { update.call(this, css); }
-  };
-} catch (e) {
-  console.warn("twomass: BokehJS paint shim not applied", e);
-}
-"""
-
-
 def _range():
     """Auto range computed in the browser; not synced back (each sync costs a round trip)."""
     return DataRange1d(syncable=False)

@@ -6,6 +6,7 @@ server's event loop, with a progress bar); clicking a cell loads that scenario.
 from __future__ import annotations
 
 import asyncio
+import html
 import math
 from functools import partial
 
@@ -25,7 +26,20 @@ METRICS = {"overshoot": ("ω_L overshoot", (0.0, 1.0)), "dip": ("load-step dip o
            "settling_time": ("settling time (s)", None), "iae": ("IAE", None),
            "stable": ("stable (1) / not (0)", (0.0, 1.0))}
 LOG_LO, LOG_HI = math.log10(0.05), math.log10(20.0)
+CELLS = (10, 20, 30, 50)
 BEYOND = 1e300     # stands for inf in the image (drawn in the mapper's high colour)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+    return a == b
+
+
+def _text(v) -> str:
+    if isinstance(v, float):
+        return "off" if math.isinf(v) else f"{v:.6g}"
+    return "from the design" if v is None else str(v)
 
 
 def map_image(m: tm.RobustnessMap, observer: str, metric: str) -> np.ndarray:
@@ -53,25 +67,33 @@ class RobustnessView(pn.viewable.Viewer):
         super().__init__(**params)
         self.state, self.load = state, load
         self.map: tm.RobustnessMap | None = None
+        self._base: tm.Scenario | None = None     # the settings the map was computed for
         self.axis = pn.widgets.Select(label="Model-error axis", options={v: k for k, v in AXES.items()},
                                       value="err_JL", width=200)
-        self.n = pn.widgets.Select(label="Cells per axis", options=[10, 20, 30, 50], value=30,
+        self.n = pn.widgets.Select(label="Cells per axis", options=list(CELLS), value=30,
                                    width=120)
         self.metric = pn.widgets.Select(label="Metric", options={v[0]: k for k, v in METRICS.items()},
                                         value="overshoot", width=200)
         self.button = pn.widgets.Button(label="Compute maps", color="primary", width=150)
         self.progress = pn.indicators.Progress(value=0, max=100, width=200, visible=False)
-        self.status = pn.pane.Markdown("Press *Compute maps* (fast and slow, all other settings "
-                                       "as in the Compare tab). Click a cell to load it.",
-                                       sizing_mode="stretch_width")
+        self.status = pn.pane.HTML("", sizing_mode="stretch_width", disable_math=True)
+        self._say("Press “Compute maps” (fast and slow, all other settings as in the Compare "
+                  "tab). Click a cell to load it.")
+        self.stale = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
+                                  disable_math=True, name="robustness_stale",
+                                  stylesheets=[".tm-stale { background: #fdecea; border: 1px "
+                                               "solid #e6a19a; padding: 4px 10px; }"])
         self.button.on_click(self._run)
         self.metric.param.watch(lambda e: self._draw(), "value")
+        self.axis.param.watch(lambda e: self.follow_state(), "value")
+        self.n.param.watch(lambda e: self.follow_state(), "value")
         self.sources = {o: ColumnDataSource(name=f"robustness_{o}", data={"image": []})
                         for o in OBSERVERS}
         self.unstable = {o: ColumnDataSource(data={"x": [], "y": []}) for o in OBSERVERS}
         self.point = ColumnDataSource(name="robustness_point", data={"x": [], "y": []})
         self.mapper = LinearColorMapper(palette="Viridis256", low=0, high=1, high_color="black",
                                         low_color="#440154")
+        self._images = {}
         self.figs = {o: self._figure(o) for o in OBSERVERS}
 
     def _figure(self, o):
@@ -79,8 +101,8 @@ class RobustnessView(pn.viewable.Viewer):
                    x_range=Range1d(LOG_LO, LOG_HI), y_range=Range1d(-0.5, 0.5),
                    tools="tap,pan,wheel_zoom,reset,save", toolbar_location="above")
         f.toolbar.logo = None
-        f.image(image="image", x="x", y="y", dw="dw", dh="dh", source=self.sources[o],
-                color_mapper=self.mapper)
+        self._images[o] = f.image(image="image", x="x", y="y", dw="dw", dh="dh",
+                                  source=self.sources[o], color_mapper=self.mapper)
         f.scatter("x", "y", source=self.unstable[o], marker="x", color="red", size=7,
                   line_width=2, legend_label="not stable")
         f.scatter("x", "y", source=self.point, marker="circle", size=14, fill_alpha=0,
@@ -93,7 +115,19 @@ class RobustnessView(pn.viewable.Viewer):
         f.on_event(Tap, partial(self._tap, o))
         return f
 
+    def _say(self, text: str) -> None:
+        """The status line, as escaped text."""
+        self.status.object = f"<p>{html.escape(text)}</p>"
+
     # -- computing -------------------------------------------------------
+    def _cells(self) -> int:
+        """Cells per axis, checked on the server (a client may send any value)."""
+        n = self.n.value
+        if isinstance(n, bool) or n not in CELLS:
+            raise ValueError(f"Cells per axis must be one of {', '.join(map(str, CELLS))}, "
+                             f"got {str(n)[:20]!r}")
+        return int(n)
+
     def compute_now(self, progress=None):
         """Compute the maps for the current state synchronously (tests, scripts).
 
@@ -107,9 +141,10 @@ class RobustnessView(pn.viewable.Viewer):
         twomass.RobustnessMap
         """
         base = self.state.scenario("fast")
-        n = int(self.n.value)
+        n = self._cells()
         self.map = tm.robustness_map(base, error_axis=self.axis.value, n_ratio=n, n_error=n,
                                      observers=OBSERVERS, progress=progress)
+        self._base = base
         self._draw()
         return self.map
 
@@ -117,21 +152,22 @@ class RobustnessView(pn.viewable.Viewer):
         doc = pn.state.curdoc
         self.button.disabled = True
         self.progress.value, self.progress.visible = 0, True
-        self.status.object = "Computing…"
+        self._say("Computing…")
 
         def progress(f):   # from the worker thread: hand the value to the event loop
             doc.add_next_tick_callback(partial(setattr, self.progress, "value", int(100 * f)))
 
         try:
             base = self.state.scenario("fast")
-            n = int(self.n.value)
+            n = self._cells()
             loop = asyncio.get_running_loop()
             self.map = await loop.run_in_executor(None, partial(
                 tm.robustness_map, base, error_axis=self.axis.value, n_ratio=n, n_error=n,
                 observers=OBSERVERS, progress=progress if doc is not None else None))
+            self._base = base
             self._draw()
         except ValueError as exc:
-            self.status.object = f"Cannot compute the maps: {exc}"
+            self._say(f"Cannot compute the maps: {exc}")
         finally:
             self.button.disabled = False
             self.progress.visible = False
@@ -163,25 +199,62 @@ class RobustnessView(pn.viewable.Viewer):
                 ie, jr = np.nonzero(bad)
                 self.unstable[o].data = {"x": lr[jr].tolist(), "y": m.error[ie].tolist()}
                 self.figs[o].title.text = f"{o} observer: {label}"
-            self.mark_point()
-            self.status.object = (f"{n_e} × {n_r} cells per observer, error axis "
-                                  f"{AXES[m.error_axis]}; black: never settles or no design; "
-                                  "red ×: not stable. Click a cell to load it.")
+            self._say(f"{n_e} × {n_r} cells per observer, error axis {AXES[m.error_axis]}; "
+                      "black: never settles or no design; red ×: not stable. Click a cell to "
+                      "load it.")
+            self.follow_state()
 
-    def mark_point(self):
-        """Move the 'current settings' marker to the state's point."""
+    def differences(self) -> list[str]:
+        """How the current settings differ from those the map was computed for (empty: current).
+
+        The map's own axes (the inertia ratio and its error axis) may differ: they only move
+        the marker. Changing the error axis or the cells per axis makes the map out of date.
+        """
+        if self.map is None or self._base is None:
+            return []
+        axis = self.map.error_axis
+        out = []
+        if self.axis.value != axis:
+            out.append(f"error axis {AXES[axis]} (now {AXES.get(self.axis.value, '?')})")
+        if self.n.value != len(self.map.error):
+            out.append(f"{len(self.map.error)} cells per axis (now {self.n.value})")
+        now = self.state.values()
+        for name in now:
+            if name in ("inertia_ratio", axis, "view"):
+                continue
+            was = getattr(self._base, name)
+            if not _same(was, now[name]):
+                out.append(f"{name} = {_text(was)} (now {_text(now[name])})")
+        return out
+
+    def follow_state(self):
+        """Move the 'current settings' marker; say so when the map is out of date."""
         axis = self.axis.value if self.map is None else self.map.error_axis
         self.point.data = {"x": [math.log10(self.state.inertia_ratio)],
                            "y": [getattr(self.state, axis)]}
+        diff = self.differences()
+        text = ("" if not diff else "<div class='tm-stale' role='status'><b>Out of date.</b> "
+                "These maps were computed for " + html.escape("; ".join(diff))
+                + ". Press <i>Compute maps</i> for the current settings.</div>")
+        if self.stale.object != text:
+            self.stale.object = text
+        self.stale.visible = bool(diff)
+        alpha = 0.35 if diff else 1.0
+        for r in self._images.values():
+            r.glyph.global_alpha = alpha
 
     def _tap(self, observer, event):
-        if self.map is None or event.x is None or event.y is None:
+        x, y = event.x, event.y
+        if self.map is None or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                       for v in (x, y)):
             return
-        i, j = self.map.nearest(10 ** event.x, event.y)
+        if not (LOG_LO - 0.5 <= x <= LOG_HI + 0.5 and -1.0 <= y <= 1.0):
+            return            # outside the map (a crafted event): nothing to load
+        i, j = self.map.nearest(10 ** x, y)
         try:
             scen = self.map.scenario(observer, i, j)
         except ValueError as exc:
-            self.status.object = f"That cell has no scenario: {exc}"
+            self._say(f"That cell has no scenario: {exc}")
             return
         self.load({"inertia_ratio": scen.inertia_ratio,
                    self.map.error_axis: getattr(scen, self.map.error_axis)})
@@ -189,7 +262,7 @@ class RobustnessView(pn.viewable.Viewer):
     def __panel__(self):
         return pn.Column(
             pn.Row(self.axis, self.n, self.metric, self.button, self.progress),
-            self.status,
+            self.stale, self.status,
             pn.Row(*[pn.pane.Bokeh(self.figs[o], sizing_mode="stretch_width") for o in OBSERVERS],
                    sizing_mode="stretch_width"),
             sizing_mode="stretch_width")

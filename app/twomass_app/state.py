@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from urllib.parse import parse_qs, urlencode
 
 import param
@@ -132,6 +133,81 @@ def _parse_value(state_cls, name, text):
         c = min(max(v, lo), hi)
         return c, f"{name}={_shown(text)} is outside [{lo:g}, {hi:g}]; using {c:g}"
     return v, None
+
+
+def check_value(name: str, value):
+    """A field value as it may enter the state, or ValueError saying why not (no clamping).
+
+    Widget events are checked with this: whatever a client sends over the websocket (``None``,
+    NaN, ±inf, a string, a huge number) is refused with a reason, never coerced.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`QUERY_KEYS`.
+    value
+        The candidate value (``None`` for slow_r / fast_H means "from the design").
+
+    Returns
+    -------
+    The value (floats as float).
+    """
+    choices = {"view": VIEWS, **tm.scenario.CHOICES}.get(name)
+    if choices is not None:
+        if not isinstance(value, str) or value not in choices:
+            raise ValueError(f"must be one of {', '.join(choices)}, got {_shown(str(value))}")
+        return value
+    if name == "anti_windup":
+        if not isinstance(value, bool):
+            raise ValueError(f"must be true or false, got {_shown(str(value))}")
+        return value
+    if value is None and name in tm.scenario.OPTIONAL:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError("is empty" if value is None else
+                         f"must be a number, got {_shown(str(value))}")
+    value = float(value)
+    if name == "torque_limit" and value == math.inf:
+        return value
+    if not math.isfinite(value):
+        raise ValueError(f"must be finite, got {value!r}")
+    lo, hi = BOUNDS[name]
+    if not lo <= value <= hi:
+        raise ValueError(f"must be in [{lo:g}, {hi:g}], got {value:g}")
+    return value
+
+
+def repair(values: dict, fallback: dict) -> tuple[dict, list[tuple[str, str]]]:
+    """Make a set of field values a valid Scenario by taking fields back from ``fallback``.
+
+    The one cross-field repair of the app (links, files, presets, widget events): while
+    :class:`twomass.Scenario` refuses the combination, the first field its
+    :class:`twomass.ScenarioError` names that differs from ``fallback`` is set back.
+
+    Parameters
+    ----------
+    values : dict
+        Every field of :data:`FIELDS` (each valid on its own, :func:`check_value`).
+    fallback : dict
+        A valid combination (the state's current fields).
+
+    Returns
+    -------
+    values, refused : dict, list of (field, reason)
+        The repaired values and, per field set back, the reason.
+    """
+    values = {k: values[k] for k in FIELDS}
+    refused = []
+    while True:
+        try:
+            tm.Scenario(**values)
+            return values, refused
+        except tm.ScenarioError as exc:
+            changed = [k for k in exc.fields if k in values and values[k] != fallback[k]]
+            if not changed:
+                raise
+            refused.append((changed[0], str(exc)))
+            values[changed[0]] = fallback[changed[0]]
 
 
 def parse_query(query) -> tuple[dict, list[str]]:

@@ -1,0 +1,136 @@
+"""The dashboard's tables as plain HTML: what the page shows is the text sent, after every change.
+
+Bokeh 3.9.2's DataTable is not redrawn when its row count is unchanged (the source gets new
+values, the cells keep the old ones), and its hidden focus targets trap the Tab key. A
+``<table>`` in a Panel HTML pane is replaced as a whole on every update (the pane sets its
+``innerHTML``; no layout pass of the page), can be read by a person, a screen reader and a test
+alike, and costs nothing measurable (``benchmarks/bench_app.py``).
+
+Every table carries ``data-table="<name>"``; each body row starts with a ``<th scope="row">``.
+"""
+from __future__ import annotations
+
+import html
+import math
+
+import panel as pn
+
+_CSS = """
+table.tm-table { border-collapse: collapse; width: 100%; table-layout: fixed;
+                 font-size: 13px; line-height: 1.35; }
+table.tm-table caption { text-align: left; font-weight: 600; padding: 2px 4px 4px; }
+table.tm-table th, table.tm-table td { border-bottom: 1px solid #e3e3e3; padding: 3px 6px;
+                 text-align: left; vertical-align: top; overflow-wrap: anywhere; }
+table.tm-table thead th { border-bottom: 2px solid #bbb; font-weight: 600; }
+table.tm-table tbody th { font-weight: 500; }
+table.tm-table tbody tr:nth-child(even) { background: #f6f6f6; }
+table.tm-table td.num { font-variant-numeric: tabular-nums; }
+.tm-scroll { overflow-x: auto; }
+"""
+
+
+def table_html(name: str, columns, rows, *, caption: str | None = None, widths=None,
+               num_cols=()) -> str:
+    """An HTML table, every text escaped.
+
+    Parameters
+    ----------
+    name : str
+        Its ``data-table`` attribute.
+    columns : sequence of str
+        Header texts.
+    rows : sequence of sequences
+        Body rows; the first cell of each is the row's header.
+    caption : str, optional
+    widths : sequence of str, optional
+        CSS widths of the columns (``"30%"``).
+    num_cols : collection of int, optional
+        Columns that hold numbers (tabular figures).
+
+    Returns
+    -------
+    str
+    """
+    e = html.escape
+    cols = "" if widths is None else "<colgroup>" + "".join(
+        f'<col style="width:{e(w)}">' for w in widths) + "</colgroup>"
+    head = "".join(f'<th scope="col">{e(str(c))}</th>' for c in columns)
+    body = []
+    for row in rows:
+        cells = [f'<th scope="row">{e(str(row[0]))}</th>']
+        cells += [f'<td class="num">{e(str(c))}</td>' if i in num_cols else f"<td>{e(str(c))}</td>"
+                  for i, c in enumerate(row[1:], start=1)]
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    cap = f"<caption>{e(caption)}</caption>" if caption else ""
+    return (f'<table class="tm-table" data-table="{e(name)}">{cap}{cols}<thead><tr>{head}'
+            f'</tr></thead><tbody>{"".join(body)}</tbody></table>')
+
+
+def table_pane(**params) -> pn.pane.HTML:
+    """An HTML pane for a table (no TeX processing: a '$' stays a '$')."""
+    return pn.pane.HTML("", disable_math=True, stylesheets=[_CSS], margin=(0, 5),
+                        sizing_mode="stretch_width", **params)
+
+
+# -- gains, metrics and verdict ---------------------------------------------------------------
+TITLES = {"fast": "Fast observer (resonance ratio control)", "slow": "Slow observer"}
+
+
+def _m(d, k, fmt="{:.3g}"):
+    v = d[k]
+    return "∞" if isinstance(v, float) and math.isinf(v) else fmt.format(v)
+
+
+def gains_rows(rows, metrics, pi_metrics, verdict, note="") -> list[tuple[str, str, str]]:
+    """The gains rows (``compute.gains_table``) plus the step-response metrics and the verdict.
+
+    Parameters
+    ----------
+    rows : list of (quantity, value, paper / note)
+    metrics, pi_metrics : dict
+        ``SimResult.metrics`` of the observer and of the plain PI baseline.
+    verdict : str
+        ``"<linear verdict>; <nonlinear verdict>"``.
+    note : str, optional
+        A remark about the plots (sampled loop, real-loop CDM).
+
+    Returns
+    -------
+    list of (str, str, str)
+    """
+    return list(rows) + [
+        ("overshoot / settling", f"{_m(metrics, 'overshoot', '{:.1%}')} / "
+         f"{_m(metrics, 'settling_time')} s", f"PI: {_m(pi_metrics, 'overshoot', '{:.1%}')} / "
+         f"{_m(pi_metrics, 'settling_time')} s"),
+        ("load dip / recovery", f"{_m(metrics, 'dip')} / {_m(metrics, 'recovery_time')} s",
+         f"PI: {_m(pi_metrics, 'dip')} / {_m(pi_metrics, 'recovery_time')} s"),
+        ("verdict", verdict.split(";")[0], verdict.split(";")[-1].strip())] + (
+        [("note", note, "")] if note else [])
+
+
+def gains_html(observer: str, rows) -> str:
+    """The gains table of one observer."""
+    return table_html(f"gains-{observer}", (TITLES[observer], "value", "paper / note"), rows,
+                      widths=("28%", "36%", "36%"), num_cols=(1,))
+
+
+# -- variants ---------------------------------------------------------------------------------
+def variants_html(data: dict, metrics) -> str:
+    """The Variants table: one row per variant, per observer one column per metric.
+
+    Parameters
+    ----------
+    data : dict
+        ``compute.variants`` output: ``variant`` and ``<observer>_<metric>`` texts.
+    metrics : sequence of str
+        ``compute.VARIANT_METRICS``.
+    """
+    observers = ("fast", "slow", "pi")
+    columns = ["variant"] + [f"{o}: {m.replace('_time', '')}" for o in observers for m in metrics]
+    rows = [[label] + [data[f"{o}_{m}"][k] for o in observers for m in metrics]
+            for k, label in enumerate(data.get("variant", []))]
+    widths = ["16%"] + [f"{84 / (len(columns) - 1):.2f}%"] * (len(columns) - 1)
+    return ('<div class="tm-scroll" style="min-width:0">'
+            + table_html("variants", columns, rows, widths=widths,
+                         num_cols=set(range(1, len(columns))))
+            + "</div>")

@@ -1,0 +1,53 @@
+"""One test per shim of twomass_app.compat: each fails if the private API it relies on changes.
+
+The paint shim (BokehJS ``InlineStyleSheet._update``) is checked in the page by
+``test_app_browser.test_page_loads_clean_local_only_and_url_has_full_state``.
+"""
+import panel as pn
+import pytest
+
+
+@pytest.fixture(scope="module")
+def compat(app_on_path):
+    from twomass_app import compat
+
+    return compat
+
+
+def test_skip_server_debounce_sets_panels_private_debounce(compat):
+    w = pn.widgets.FloatSlider(start=0, end=1, value=0.5)
+    assert w._debounce == 50                  # Panel's own default, the value the shim replaces
+    assert compat.skip_server_debounce(w) is w
+    assert w._debounce == compat.SERVER_DEBOUNCE_MS
+
+
+def test_skip_server_debounce_says_where_to_look_when_the_api_is_gone(compat):
+    class NoDebounce:
+        pass
+
+    with pytest.raises(AttributeError, match="twomass_app.compat"):
+        compat.skip_server_debounce(NoDebounce())
+
+
+def test_every_dashboard_control_skips_the_debounce(compat, app_on_path):
+    from twomass_app.dashboard import Dashboard
+
+    d = Dashboard()
+    widgets = [w for c in d.controls.items.values()
+               for w in (getattr(c, "widget", None), getattr(c, "slider", None),
+                         getattr(c, "auto", None), getattr(c, "off", None)) if w is not None]
+    assert len(widgets) >= 23
+    assert all(w._debounce == compat.SERVER_DEBOUNCE_MS for w in widgets)
+
+
+def test_no_private_panel_or_bokehjs_api_outside_compat(app_on_path):
+    """The private names the shims use appear in compat.py only."""
+    from pathlib import Path
+
+    app = Path(app_on_path)
+    for path in app.rglob("*.py"):
+        if path.name == "compat.py":
+            continue
+        text = path.read_text()
+        for private in ("._debounce", "Bokeh.require(", "InlineStyleSheet"):
+            assert private not in text, (path, private)
