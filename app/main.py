@@ -4,11 +4,12 @@ import logging
 import panel as pn
 from bokeh.models import CustomJS
 
-from twomass_app.compat import PAINT_SHIMS_JS
+from twomass_app.compat import PAINT_SHIMS_JS, quiet_refused_client_values
 from twomass_app.dashboard import Dashboard, release_memory
 
 pn.extension("mathjax", notifications=False)   # the Theory tab's equations, served locally
 logging.getLogger("twomass.app").setLevel(logging.INFO)
+quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback
 
 dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing
 pn.state.onload(dashboard.page_loaded)

@@ -19,7 +19,7 @@ import panel as pn
 import param
 from bokeh.models import CustomJSTickFormatter
 
-from .compat import skip_server_debounce
+from .compat import refuse_unknown_choices, skip_server_debounce
 
 #: request(changes, source) -> bool: True when every change was taken.
 Request = Callable[[dict, str], bool]
@@ -285,6 +285,8 @@ class Choice(Control):
         else:
             widget = pn.widgets.RadioButtonGroup(options=options or list(p.objects),
                                                  value=getattr(state, name))
+            refuse_unknown_choices(widget, lambda raw: self._refused(
+                f"{str(raw)[:40]!r} is not one of the choices"))
         self.widget = self._bind(widget, lambda v: self._ask({self.field: v}))
 
     def show(self, in_use=None):

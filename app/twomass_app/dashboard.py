@@ -20,6 +20,7 @@ from bokeh.models import ColumnDataSource, CustomJS
 import twomass as tm
 
 from . import exports, theory
+from .compat import refuse_unknown_choices
 from .compute import OBSERVERS, VARIANT_METRICS, compute, variants
 from .controls import Controls, same
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
@@ -129,6 +130,8 @@ class Dashboard(pn.viewable.Viewer):
         self.controls = Controls(self.state, self.request, self.refuse)
         self.preset = pn.widgets.Select(label="Preset", options=[CUSTOM] + list(PRESETS),
                                         value=CUSTOM, width=260)
+        refuse_unknown_choices(self.preset, lambda raw: self.refuse(
+            "Preset", f"{str(raw)[:40]!r} is not a preset"))
         self.preset.param.watch(self._on_preset, "value")
         self._showing_preset = False
         self.tabs, self.group_box = {}, {}
@@ -349,7 +352,7 @@ class Dashboard(pn.viewable.Viewer):
     def robustness(self) -> RobustnessView:
         """The robustness-map view (built on first use)."""
         if self._robustness is None:
-            self._robustness = RobustnessView(self.state, self._load_cell)
+            self._robustness = RobustnessView(self.state, self._load_cell, self.refuse)
         return self._robustness
 
     def _refresh_variants(self):

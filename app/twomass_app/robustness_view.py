@@ -18,6 +18,8 @@ from bokeh.plotting import figure
 
 import twomass as tm
 
+from .compat import refuse_unknown_choices
+
 OBSERVERS = ("fast", "slow")
 AXES = {"err_JL": "load inertia error", "err_JM": "motor inertia error",
         "err_Ks": "shaft stiffness error"}
@@ -61,11 +63,15 @@ def map_image(m: tm.RobustnessMap, observer: str, metric: str) -> np.ndarray:
 
 
 class RobustnessView(pn.viewable.Viewer):
-    """Controls, progress and the two heat maps; ``load(changes)`` applies a clicked cell."""
+    """Controls, progress and the two heat maps; ``load(changes)`` applies a clicked cell.
 
-    def __init__(self, state, load, **params):
+    ``refuse(source, message)`` reports a refused control value (default: the status line).
+    """
+
+    def __init__(self, state, load, refuse=None, **params):
         super().__init__(**params)
         self.state, self.load = state, load
+        self.refuse = refuse or (lambda source, message: self._say(f"{source}: {message}"))
         self.map: tm.RobustnessMap | None = None
         self._base: tm.Scenario | None = None     # the settings the map was computed for
         self.axis = pn.widgets.Select(label="Model-error axis", options={v: k for k, v in AXES.items()},
@@ -83,6 +89,9 @@ class RobustnessView(pn.viewable.Viewer):
                                   disable_math=True, name="robustness_stale",
                                   stylesheets=[".tm-stale { background: #fdecea; border: 1px "
                                                "solid #e6a19a; padding: 4px 10px; }"])
+        for w in (self.axis, self.n, self.metric):
+            refuse_unknown_choices(w, lambda raw, w=w: self.refuse(
+                w.label, f"{str(raw)[:40]!r} is not one of the choices; kept {w.value}"))
         self.button.on_click(self._run)
         self.metric.param.watch(lambda e: self._draw(), "value")
         self.axis.param.watch(lambda e: self.follow_state(), "value")
