@@ -51,3 +51,45 @@ def test_no_private_panel_or_bokehjs_api_outside_compat(app_on_path):
         text = path.read_text()
         for private in ("._debounce", "Bokeh.require(", "InlineStyleSheet"):
             assert private not in text, (path, private)
+
+
+def test_refuse_unknown_choices_drops_a_value_panel_cannot_map(compat):
+    """Panel 1.9.4's Select/RadioButtonGroup raise in _process_property_change for such values."""
+    refused = []
+    select = pn.widgets.Select(options=["a", "b"], value="a")
+    with pytest.raises(ValueError):
+        select._process_property_change({"value": "zzz"})     # the private API, unwrapped
+    compat.refuse_unknown_choices(select, refused.append)
+    assert select._process_property_change({"value": "zzz"}) == {}
+    assert select._process_property_change({"value": "b"}) == {"value": "b"}
+    radio = compat.refuse_unknown_choices(pn.widgets.RadioButtonGroup(options=["x", "y"]),
+                                          refused.append)
+    assert radio._process_property_change({"value": 7}) == {}
+    assert radio._process_property_change({"value": 1}) == {"value": "y"}
+    assert refused == ["zzz", 7]
+
+
+def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
+    import logging
+
+    compat.quiet_refused_client_values()
+    compat.quiet_refused_client_values()                # once per process, however often called
+    logger = logging.getLogger("bokeh.server.protocol_handler")
+    assert sum(isinstance(f, compat._RefusedClientValue) for f in logger.filters) == 1
+
+    def record(exc):
+        try:
+            raise exc
+        except Exception:
+            import sys
+            info = sys.exc_info()
+        r = logging.LogRecord(logger.name, logging.ERROR, __file__, 1,
+                              "error handling message\n message: %r \n error: %r", ("m", exc), info)
+        assert logger.filters[0].filter(r)
+        return r
+
+    r = record(ValueError("failed to validate Slider(id='p1', ...).value: expected Real"))
+    assert r.exc_info is None and r.levelno == logging.WARNING
+    assert r.getMessage().startswith("refused a client value: failed to validate Slider")
+    r = record(ValueError("some bug in a callback"))       # not Bokeh's validation: untouched
+    assert r.exc_info is not None and r.levelno == logging.ERROR

@@ -44,27 +44,30 @@ def test_robustness_cells_equal_simulate_and_a_click_loads_the_cell(dash):
 def test_variants_table_rows_are_the_simulations_of_each_variant(dash):
     from twomass_app.dashboard import MAIN_TABS
 
+    from twomass_app.compute import VARIANT_METRICS
+
     dash.main_tabs.active = MAIN_TABS.index("Variants")
     rows = _table_rows(dash.variants_table.object)
-    header = rows.pop(0)
-    fast_os, slow_os = header.index("fast: overshoot"), header.index("slow: overshoot")
+    k = VARIANT_METRICS.index("overshoot")       # columns: variant, then per observer the metrics
+    fast_os, slow_os = 1 + k, 1 + len(VARIANT_METRICS) + k
     yuki = tm.simulate(dash.state.scenario("fast").replace(fast_H=math.sqrt(5)))
     assert rows[_row(rows, "Yuki: H = √5")][fast_os] == f"{yuki.metrics['overshoot']:.1%}"
     ip = tm.simulate(dash.state.scenario("slow").replace(reference_path="ip"))
     assert rows[_row(rows, "I-P reference path")][slow_os] == f"{ip.metrics['overshoot']:.1%}"
     dash.state.err_JL = -0.2                              # recomputed while the tab is open
-    rows = _table_rows(dash.variants_table.object)[1:]
+    rows = _table_rows(dash.variants_table.object)
     now = tm.simulate(dash.state.scenario("fast"))
     assert rows[_row(rows, "as set")][fast_os] == f"{now.metrics['overshoot']:.1%}"
 
 
 def _table_rows(text):
-    """Cell texts of an HTML table (header row first)."""
+    """Cell texts of the body rows of an HTML table."""
     import html
     import re
 
+    body = text.split("<tbody>", 1)[1]
     return [[html.unescape(c) for c in re.findall(r"<t[hd][^>]*>(.*?)</t[hd]>", tr)]
-            for tr in re.findall(r"<tr>(.*?)</tr>", text)]
+            for tr in re.findall(r"<tr>(.*?)</tr>", body)]
 
 
 def _row(rows, label):

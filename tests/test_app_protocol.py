@@ -184,3 +184,41 @@ def test_no_traceback_in_the_server_log(replies, app_server):
     log = Path(app_server[1]).read_text(errors="replace")
     assert "Traceback" not in log
     assert "refused a client value" in log      # the Bokeh refusals, one line each
+
+
+def test_a_choice_and_a_click_in_one_burst_leave_no_traceback(app_server):
+    """Panel runs a pending widget change inside the next button event, without the document
+    lock: a callback that then touched a Bokeh model outside ``pn.io.hold()`` raised
+    "_pending_writes should be non-None" (seen: 'Cells per axis' then 'Compute maps')."""
+    base, log_path = app_server
+    start = Path(log_path).stat().st_size
+
+    async def go():
+        c = Client(f"{base}/app")
+        await c.open()
+        try:
+            tabs = _find(
+                c.doc, lambda m: str(m.get("name")).endswith("Tabs") and any(
+                    str(t.get("attributes", {}).get("title")) == "Robustness map"
+                    for t in _find(m, lambda x: x.get("name") == "TabPanel", [])), [])[0]
+            patches = await c.send(tabs, "active", 1)          # opens the map tab: its models
+            new = [content for _, content in patches]
+            select = _find(new, lambda m: str(m.get("name")).endswith("Select") and
+                           m.get("attributes", {}).get("title") == "Cells per axis", [])[0]
+            button = _find(new, lambda m: str(m.get("name")).endswith("Button") and
+                           m.get("attributes", {}).get("label") == "Compute maps", [])[0]
+            for value in ("10", "20", "10"):
+                await c._send("PATCH-DOC", {"events": [{"kind": "ModelChanged",
+                              "model": {"id": select["id"]}, "attr": "value", "new": value}]})
+                await c._send("PATCH-DOC", {"events": [{
+                    "kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": {
+                        "type": "event", "name": "button_click", "values": {
+                            "type": "map", "entries": [["model", {"id": button["id"]}]]}}}]})
+            await asyncio.sleep(3.0)
+        finally:
+            await c.close()
+    _run(go())
+    with open(log_path, errors="replace") as f:
+        f.seek(start)
+        log = f.read()
+    assert "Traceback" not in log and "_pending_writes" not in log, log[-3000:]

@@ -17,6 +17,7 @@ import os
 import math
 import re
 import time
+from pathlib import Path
 from urllib.parse import parse_qsl
 
 import pytest
@@ -569,3 +570,79 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
     fresh.close()
     check.assert_clean()
     assert page.errors == []
+
+
+#: Viewports the screenshots are taken at: a projector, a desktop, a phone.
+VIEWPORTS = {"1366x768": (1366, 768), "1920x1080": (1920, 1080), "390x844": (390, 844)}
+
+
+@pytest.fixture(scope="session")
+def screenshot_dir(tmp_path_factory):
+    """Where the screenshots go: $TWOMASS_SCREENSHOTS, else a temporary folder (never the repo)."""
+    where = os.environ.get("TWOMASS_SCREENSHOTS")
+    if where:
+        path = Path(where)
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+    return tmp_path_factory.mktemp("screenshots")
+
+
+def _painted(page):
+    page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+
+
+@pytest.mark.parametrize("viewport", list(VIEWPORTS))
+def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport):
+    """A screenshot of every top-level tab and Compare sub-tab, each after its data is shown."""
+    w, h = VIEWPORTS[viewport]
+    ctx = browser.new_context(viewport={"width": w, "height": h})
+    ctx.set_default_timeout(TIMEOUT_S * 1000)
+    page = ctx.new_page()
+    page.base = app_server[0]
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        _open(page)
+        assert not wait_until(lambda: screen_mismatches(page))
+        shots = []
+
+        def shot(name):
+            _painted(page)
+            path = screenshot_dir / f"{viewport}_{name}.png"
+            page.screenshot(path=str(path))
+            shots.append(path)
+
+        for k, (sub, (source, column)) in enumerate(SUB_TABS.items()):
+            _tab(page, sub)
+            page.wait_for_function("""([n, c]) => { const s = Bokeh.documents[0]
+                .get_model_by_name(n); return !!(s && s.data[c] && s.data[c].length > 0); }""",
+                                   arg=[source, column])
+            shot(f"compare_{k}_{sub.split()[0].lower()}")
+        _tab(page, "Time responses")
+        _tab(page, "Robustness map")
+        page.locator("select").filter(has_text="30").first.select_option("10")
+        page.get_by_role("button", name="Compute maps").click()
+        page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
+            'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""")
+        shot("robustness")
+        _tab(page, "Variants")
+        assert not wait_until(lambda: screen_mismatches(page, variants=True))
+        shot("variants")
+        _tab(page, "Theory")
+        page.locator("mjx-container").nth(5).wait_for(state="attached")
+        shot("theory")
+        _tab(page, "Export / import")
+        page.get_by_text("Load parameters").first.wait_for()
+        shot("export")
+        for path in shots:
+            data = path.read_bytes()
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, path
+        print(f"\n{len(shots)} screenshots at {viewport} in {screenshot_dir}")
+        assert errors == []
+    finally:
+        ctx.close()
+
+
+#: Compare sub-tabs and a source (and column) that holds data once the tab is shown.
+SUB_TABS = {"Time responses": ("time_slow", "t"), "Frequency responses": ("freq_slow", "w"),
+            "Poles": ("poles_real_slow", "x"), "Coefficient diagram": ("cdm_a_real_slow", "a")}

@@ -237,20 +237,27 @@ class RobustnessView(pn.viewable.Viewer):
         return out
 
     def follow_state(self):
-        """Move the 'current settings' marker; say so when the map is out of date."""
+        """Move the 'current settings' marker; say so when the map is out of date.
+
+        Called from widget watchers, which Panel may run inside a button's event without the
+        document lock: Bokeh models are changed under ``pn.io.hold()`` (Panel then sends the
+        changes itself).
+        """
         axis = self.axis.value if self.map is None else self.map.error_axis
-        self.point.data = {"x": [math.log10(self.state.inertia_ratio)],
-                           "y": [getattr(self.state, axis)]}
         diff = self.differences()
         text = ("" if not diff else "<div class='tm-stale' role='status'><b>Out of date.</b> "
                 "These maps were computed for " + html.escape("; ".join(diff))
                 + ". Press <i>Compute maps</i> for the current settings.</div>")
-        if self.stale.object != text:
-            self.stale.object = text
-        self.stale.visible = bool(diff)
         alpha = 0.35 if diff else 1.0
-        for r in self._images.values():
-            r.glyph.global_alpha = alpha
+        with pn.io.hold():
+            self.point.data = {"x": [math.log10(self.state.inertia_ratio)],
+                               "y": [getattr(self.state, axis)]}
+            if self.stale.object != text:
+                self.stale.object = text
+            self.stale.visible = bool(diff)
+            for r in self._images.values():
+                if r.glyph.global_alpha != alpha:
+                    r.glyph.global_alpha = alpha
 
     def _tap(self, observer, event):
         x, y = event.x, event.y

@@ -17,20 +17,21 @@ import panel as pn
 
 _CSS = """
 table.tm-table { border-collapse: collapse; width: 100%; table-layout: fixed;
-                 font-size: 13px; line-height: 1.35; }
+                 font-size: 13px; line-height: 1.35; min-width: var(--tm-min-width, 380px); }
 table.tm-table caption { text-align: left; font-weight: 600; padding: 2px 4px 4px; }
 table.tm-table th, table.tm-table td { border-bottom: 1px solid #e3e3e3; padding: 3px 6px;
-                 text-align: left; vertical-align: top; overflow-wrap: anywhere; }
+                 text-align: left; vertical-align: top; overflow-wrap: break-word; }
 table.tm-table thead th { border-bottom: 2px solid #bbb; font-weight: 600; }
 table.tm-table tbody th { font-weight: 500; }
 table.tm-table tbody tr:nth-child(even) { background: #f6f6f6; }
 table.tm-table td.num { font-variant-numeric: tabular-nums; }
+table.tm-table thead tr.tm-groups th { border-bottom: 1px solid #bbb; text-align: center; }
 .tm-scroll { overflow-x: auto; }
 """
 
 
 def table_html(name: str, columns, rows, *, caption: str | None = None, widths=None,
-               num_cols=()) -> str:
+               num_cols=(), groups=None, min_width: int = 380) -> str:
     """An HTML table, every text escaped.
 
     Parameters
@@ -46,15 +47,27 @@ def table_html(name: str, columns, rows, *, caption: str | None = None, widths=N
         CSS widths of the columns (``"30%"``).
     num_cols : collection of int, optional
         Columns that hold numbers (tabular figures).
+    groups : sequence of (str, int), optional
+        A header row above ``columns``: (text, number of columns spanned).
+    min_width : int, optional
+        Narrowest width (px) before the table scrolls sideways instead of squeezing.
 
     Returns
     -------
     str
+        The table inside a ``<div class="tm-scroll">``.
     """
     e = html.escape
     cols = "" if widths is None else "<colgroup>" + "".join(
         f'<col style="width:{e(w)}">' for w in widths) + "</colgroup>"
     head = "".join(f'<th scope="col">{e(str(c))}</th>' for c in columns)
+    if groups:
+        top = "".join(f'<th scope="colgroup" colspan="{int(n)}">{e(str(g))}</th>' if g else
+                      f'<td colspan="{int(n)}"></td>' for g, n in groups)
+        head = f'{top}</tr><tr>{head}'
+        head_row = '<tr class="tm-groups">'
+    else:
+        head_row = "<tr>"
     body = []
     for row in rows:
         cells = [f'<th scope="row">{e(str(row[0]))}</th>']
@@ -62,8 +75,9 @@ def table_html(name: str, columns, rows, *, caption: str | None = None, widths=N
                   for i, c in enumerate(row[1:], start=1)]
         body.append("<tr>" + "".join(cells) + "</tr>")
     cap = f"<caption>{e(caption)}</caption>" if caption else ""
-    return (f'<table class="tm-table" data-table="{e(name)}">{cap}{cols}<thead><tr>{head}'
-            f'</tr></thead><tbody>{"".join(body)}</tbody></table>')
+    return (f'<div class="tm-scroll"><table class="tm-table" data-table="{e(name)}" '
+            f'style="--tm-min-width:{int(min_width)}px">{cap}{cols}<thead>{head_row}{head}'
+            f'</tr></thead><tbody>{"".join(body)}</tbody></table></div>')
 
 
 def table_pane(**params) -> pn.pane.HTML:
@@ -126,11 +140,11 @@ def variants_html(data: dict, metrics) -> str:
         ``compute.VARIANT_METRICS``.
     """
     observers = ("fast", "slow", "pi")
-    columns = ["variant"] + [f"{o}: {m.replace('_time', '')}" for o in observers for m in metrics]
+    names = {"fast": "fast observer", "slow": "slow observer", "pi": "plain PI"}
+    columns = ["variant"] + [m.replace("_time", "") for o in observers for m in metrics]
     rows = [[label] + [data[f"{o}_{m}"][k] for o in observers for m in metrics]
             for k, label in enumerate(data.get("variant", []))]
     widths = ["16%"] + [f"{84 / (len(columns) - 1):.2f}%"] * (len(columns) - 1)
-    return ('<div class="tm-scroll" style="min-width:0">'
-            + table_html("variants", columns, rows, widths=widths,
-                         num_cols=set(range(1, len(columns))))
-            + "</div>")
+    groups = [("", 1)] + [(names[o], len(metrics)) for o in observers]
+    return table_html("variants", columns, rows, widths=widths, groups=groups, min_width=960,
+                      num_cols=set(range(1, len(columns))))
