@@ -6,8 +6,8 @@ Prints medians from one run: the server-side cost of one full update (both obser
 designs, loops, frequency responses, three nonlinear simulations), and in headless Chromium the
 slider-change -> all-plots-updated latency of the dashboard next to the same figure for a
 trivial one-slider-one-line Panel app (benchmarks/trivial_app.py) served in the same run.
-"Updated" means: every source of the plots and tables on screen holds new data and the next
-frame has been painted. The dashboard sends a closed tab's data when the tab is opened, so the
+"Updated" means: every source of the plots on screen and both gains tables hold new data, and
+the next frame has been painted. The dashboard sends a closed tab's data when the tab is opened, so the
 tab-switch latency after a change is measured too. Panel waits 50 ms (``_debounce``) before it
 handles a change of a widget; the dashboard sets that to 0 (SERVER_DEBOUNCE_MS), so the trivial
 app is measured both with Panel's defaults and with the same setting (``?debounce=0``).
@@ -61,7 +61,7 @@ def serve(target, path, env=None):
 
 def server_side(changes):
     sys.path.insert(0, str(ROOT / "app"))
-    from twomass_app.dashboard import Dashboard
+    from twomass_app.dashboard import Dashboard  # noqa: E402
 
     d = Dashboard()
     times = []
@@ -72,11 +72,21 @@ def server_side(changes):
     return statistics.median(times)
 
 
-# a closed tab's sources join the document when the tab is first opened
-_STAMP = """(names) => { window.__stamp = names.map(n => {
-    const m = Bokeh.documents[0].get_model_by_name(n); return m ? m.data : null; }); }"""
-_CHANGED = """(names) => names.every((n, k) => {
-    const m = Bokeh.documents[0].get_model_by_name(n); return m && m.data !== window.__stamp[k]; })"""
+# What an update changes: a named ColumnDataSource's data, or ("table:<name>") the text of the
+# HTML pane that holds <table data-table="<name>"> (the pane draws it as it receives it). A
+# closed tab's sources join the document when the tab is first opened.
+_FIND = """const find = (n) => {
+    if (!n.startsWith('table:')) { const m = Bokeh.documents[0].get_model_by_name(n);
+                                   return m ? [m, m.data] : null; }
+    const key = 'data-table=&quot;' + n.slice(6) + '&quot;', raw = 'data-table="' + n.slice(6) + '"';
+    for (const m of Bokeh.documents[0].all_models) {
+      if (typeof m.text === 'string' && (m.text.includes(key) || m.text.includes(raw))) return [m, m.text];
+    }
+    return null; };"""
+_STAMP = "(names) => { " + _FIND + """
+    window.__stamp = names.map(n => { const f = find(n); return f ? f[1] : null; }); }"""
+_CHANGED = "(names) => { " + _FIND + """
+    return names.every((n, k) => { const f = find(n); return f && f[1] !== window.__stamp[k]; }); }"""
 _PAINTED = "() => new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)))"
 
 
@@ -84,10 +94,9 @@ def browser_latency(page, url, sources, changes, tab_sources=None):
     """Median key press -> painted latency; with ``tab_sources`` also the median latency
     of opening the second tab after a change (until those sources are updated and painted)."""
     page.goto(url)
-    ready = " && ".join(f"Bokeh.documents[0].get_model_by_name('{s}') && "
-                        f"Bokeh.documents[0].get_model_by_name('{s}').data" for s in sources)
-    page.wait_for_function(f"() => window.Bokeh && Bokeh.documents.length > 0 && {ready}",
-                           timeout=60000)
+    page.wait_for_function("(names) => { if (!(window.Bokeh && Bokeh.documents.length > 0)) "
+                           "return false; " + _FIND + " return names.every(n => find(n)); }",
+                           arg=sources, timeout=60000)
     time.sleep(1.0)
     handle = page.locator(".noUi-handle").nth(1 if len(sources) > 1 else 0)
     handle.focus()
@@ -131,9 +140,9 @@ def main():
             t_triv, _ = browser_latency(page, url, ["trivial"], args.changes)
             t_triv0, _ = browser_latency(page, url + "?debounce=0", ["trivial"], args.changes)
         with serve(ROOT / "app", "app") as url:
-            t_app, t_tab = browser_latency(page, url, ["time_fast", "time_slow", "gains_fast",
-                                                       "gains_slow"], args.changes,
-                                           tab_sources=["freq_fast", "freq_slow"])
+            t_app, t_tab = browser_latency(page, url, ["time_fast", "time_slow",
+                                                       "table:gains-fast", "table:gains-slow"],
+                                           args.changes, tab_sources=["freq_fast", "freq_slow"])
         browser.close()
     print(f"browser key press -> all plots on screen updated and painted, median of "
           f"{args.changes}:\n"

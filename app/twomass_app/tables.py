@@ -3,8 +3,9 @@
 Bokeh 3.9.2's DataTable is not redrawn when its row count is unchanged (the source gets new
 values, the cells keep the old ones), and its hidden focus targets trap the Tab key. A
 ``<table>`` in a Panel HTML pane is replaced as a whole on every update (the pane sets its
-``innerHTML``; no layout pass of the page), can be read by a person, a screen reader and a test
-alike, and costs nothing measurable (``benchmarks/bench_app.py``).
+``innerHTML``), and can be read by a person, a screen reader and a test alike. Redrawing both
+gains tables costs ~15 ms of key-press-to-paint latency (``benchmarks/bench_app.py``); a
+JSComponent that rewrote only the changed cells measured the same, so the simpler form stays.
 
 Every table carries ``data-table="<name>"``; each body row starts with a ``<th scope="row">``.
 """
@@ -16,9 +17,9 @@ import math
 import panel as pn
 
 _CSS = """
+:host { contain: content; }
 table.tm-table { border-collapse: collapse; width: 100%; table-layout: fixed;
                  font-size: 13px; line-height: 1.35; min-width: var(--tm-min-width, 380px); }
-table.tm-table caption { text-align: left; font-weight: 600; padding: 2px 4px 4px; }
 table.tm-table th, table.tm-table td { border-bottom: 1px solid #e3e3e3; padding: 3px 6px;
                  text-align: left; vertical-align: top; overflow-wrap: break-word; }
 table.tm-table thead th { border-bottom: 2px solid #bbb; font-weight: 600; }
