@@ -1,6 +1,7 @@
 """Dashboard speed: server-side update cost and browser slider -> all-plots-updated latency.
 
 Run:  python benchmarks/bench_app.py [--changes 25]
+      python benchmarks/bench_app.py --baseline-app OTHER_CHECKOUT/app [--rounds 6]
 
 Prints medians from one run: the server-side cost of one full update (both observers:
 designs, loops, frequency responses, three nonlinear simulations), and in headless Chromium the
@@ -11,6 +12,10 @@ the next frame has been painted. The dashboard sends a closed tab's data when th
 tab-switch latency after a change is measured too. Panel waits 50 ms (``_debounce``) before it
 handles a change of a widget; the dashboard sets that to 0 (SERVER_DEBOUNCE_MS), so the trivial
 app is measured both with Panel's defaults and with the same setting (``?debounce=0``).
+
+With ``--baseline-app`` the app of another checkout (``git worktree add /tmp/base COMMIT``) is
+measured in alternating rounds with this one and the trivial app, a fresh page each: single
+runs differ by +-15 ms here, so compare medians over rounds.
 """
 from __future__ import annotations
 
@@ -124,10 +129,62 @@ def browser_latency(page, url, sources, changes, tab_sources=None):
     return statistics.median(lat[WARMUP:]), (statistics.median(tab[1:]) if tab else None)
 
 
+#: What marks a dashboard update as shown: both time sources and both gains tables. An older
+#: checkout (``--baseline-app``) may hold its tables in DataTable sources named gains_<obs>.
+APP_SOURCES = ["time_fast", "time_slow", "table:gains-fast", "table:gains-slow"]
+OLD_SOURCES = ["time_fast", "time_slow", "gains_fast", "gains_slow"]
+
+
+def _sources(page, url):
+    """APP_SOURCES, or OLD_SOURCES for an app whose document has the gains_fast source."""
+    page.goto(url)
+    page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                           "Bokeh.documents[0].get_model_by_name('time_fast')", timeout=60000)
+    old = page.evaluate("() => !!Bokeh.documents[0].get_model_by_name('gains_fast')")
+    return OLD_SOURCES if old else APP_SOURCES
+
+
+def compare(app: Path, baseline: Path, rounds: int, changes: int) -> None:
+    """Alternate rounds of the trivial app, ``baseline`` and ``app`` (a fresh page each)."""
+    from playwright.sync_api import sync_playwright
+
+    res = {"trivial": [], "baseline": [], "app": []}
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+        for r in range(rounds):
+            for name, target, path in (("trivial", ROOT / "benchmarks" / "trivial_app.py",
+                                        "trivial_app"), ("baseline", baseline, "app"),
+                                       ("app", app, "app")):
+                page = browser.new_page(viewport={"width": 1500, "height": 1200})
+                with serve(target, path) as url:
+                    if name == "trivial":
+                        t, _ = browser_latency(page, url + "?debounce=0", ["trivial"], changes)
+                    else:
+                        t, _ = browser_latency(page, url, _sources(page, url), changes,
+                                               tab_sources=["freq_fast", "freq_slow"])
+                res[name].append(t)
+                page.close()
+            print(f"round {r + 1}: " + ", ".join(f"{k} {v[-1] * 1e3:.0f} ms"
+                                                  for k, v in res.items()), flush=True)
+        browser.close()
+    med = {k: statistics.median(v) for k, v in res.items()}
+    print(f"medians of {rounds} rounds x {changes} key presses: trivial {med['trivial'] * 1e3:.0f} "
+          f"ms, baseline {med['baseline'] * 1e3:.0f} ms ({med['baseline'] / med['trivial']:.2f}x), "
+          f"this app {med['app'] * 1e3:.0f} ms ({med['app'] / med['trivial']:.2f}x); "
+          f"app / baseline {med['app'] / med['baseline']:.2f}x")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--changes", type=int, default=25)
+    ap.add_argument("--baseline-app", type=Path, default=None,
+                    help="the app/ folder of another checkout (e.g. a git worktree of an older "
+                         "commit): alternate rounds of it and this app")
+    ap.add_argument("--rounds", type=int, default=6, help="rounds with --baseline-app")
     args = ap.parse_args()
+    if args.baseline_app is not None:
+        compare(ROOT / "app", args.baseline_app, args.rounds, args.changes)
+        return
     from playwright.sync_api import sync_playwright
 
     t_server = server_side(args.changes)
@@ -140,9 +197,8 @@ def main():
             t_triv, _ = browser_latency(page, url, ["trivial"], args.changes)
             t_triv0, _ = browser_latency(page, url + "?debounce=0", ["trivial"], args.changes)
         with serve(ROOT / "app", "app") as url:
-            t_app, t_tab = browser_latency(page, url, ["time_fast", "time_slow",
-                                                       "table:gains-fast", "table:gains-slow"],
-                                           args.changes, tab_sources=["freq_fast", "freq_slow"])
+            t_app, t_tab = browser_latency(page, url, APP_SOURCES, args.changes,
+                                           tab_sources=["freq_fast", "freq_slow"])
         browser.close()
     print(f"browser key press -> all plots on screen updated and painted, median of "
           f"{args.changes}:\n"

@@ -534,8 +534,8 @@ def import_widget(apply_values: Callable[[dict, list, str | None], None]):
     """
     import panel as pn
 
-    widget = pn.widgets.FileInput(accept=".json", multiple=False,
-                                  name="import_params")
+    widget = pn.widgets.FileInput(accept=".json", multiple=False, name="import_params",
+                                  label="Parameter file (.json)")
 
     def _on_upload(event):
         data = event.new

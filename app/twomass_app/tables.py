@@ -3,9 +3,13 @@
 Bokeh 3.9.2's DataTable is not redrawn when its row count is unchanged (the source gets new
 values, the cells keep the old ones), and its hidden focus targets trap the Tab key. A
 ``<table>`` in a Panel HTML pane is replaced as a whole on every update (the pane sets its
-``innerHTML``), and can be read by a person, a screen reader and a test alike. Redrawing both
-gains tables costs ~15 ms of key-press-to-paint latency (``benchmarks/bench_app.py``); a
-JSComponent that rewrote only the changed cells measured the same, so the simpler form stays.
+``innerHTML``), and can be read by a person, a screen reader and a test alike. Showing new text in
+both gains tables adds ~5 ms of style, layout and compositing to the frame that also repaints
+the plots (headless Chromium, software compositing), which costs ~25 ms of median
+key-press-to-paint latency when it pushes that frame past a vsync (``benchmarks/bench_app.py
+--baseline-app``, benchmarks/RESULTS.md). A JSComponent that rewrote only the changed cells'
+text measured the same, and so did CSS containment and a layer of its own: the simpler form
+stays.
 
 Every table carries ``data-table="<name>"``; each body row starts with a ``<th scope="row">``.
 """
@@ -17,7 +21,6 @@ import math
 import panel as pn
 
 _CSS = """
-:host { contain: content; }
 table.tm-table { border-collapse: collapse; width: 100%; table-layout: fixed;
                  font-size: 13px; line-height: 1.35; min-width: var(--tm-min-width, 380px); }
 table.tm-table th, table.tm-table td { border-bottom: 1px solid #e3e3e3; padding: 3px 6px;
