@@ -358,3 +358,23 @@ def test_design_types():
     assert isinstance(s.design("slow"), twomass.SlowDesign)
     assert isinstance(s.design("pi"), twomass.PIDesign)
     assert isinstance(s.design(), twomass.FastDesign)
+
+
+# -- ScenarioError names the fields as data (the app repairs a state by them) ----------------
+@pytest.mark.parametrize("changes, fields", [
+    (dict(err_JL=0.7), ("err_JL",)),
+    (dict(inertia_ratio=float("nan")), ("inertia_ratio",)),
+    (dict(observer="fastest"), ("observer",)),
+    (dict(anti_windup="yes"), ("anti_windup",)),
+    (dict(t_end=10.0), ("disturbance_time", "t_end")),                 # the step at 25 s
+    (dict(sample_time=0.9, t_end=0.5, disturbance_time=0.2), ("sample_time", "t_end")),
+    (dict(slow_r=50.0), ("slow_r", "inertia_ratio")),                  # r/p = 25 > 6.434
+    (dict(gamma1=1.05, gamma2=1.05), ("gamma1", "gamma2", "gamma3")),  # q = 5.1, not < 1
+    (dict(fast_H=1.5, gamma1=1.05, gamma2=1.05), ("gamma1", "gamma2", "gamma3")),  # slow
+])
+def test_scenario_error_names_the_fields(changes, fields):
+    with pytest.raises(twomass.ScenarioError) as info:
+        Scenario(**changes)
+    assert isinstance(info.value, ValueError)
+    assert info.value.fields == fields
+    assert fields[0] in str(info.value)
