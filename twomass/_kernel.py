@@ -19,6 +19,7 @@ limiter are continuous), so the timing tolerance enters the state squared.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 from numba import njit, prange
@@ -639,3 +640,26 @@ def batch_metrics(P, out):
     """Metrics of every row of P (n x N_PARAMS) into out (n x N_METRICS)."""
     for i in prange(P.shape[0]):
         _run_metrics(P[i], out[i])
+
+
+#: One parallel batch at a time per process. numba's ``workqueue`` threading layer (a plain pip
+#: install without TBB or libgomp) aborts the process when two threads enter a parallel
+#: function at once; the batch already uses every core, so serializing costs no throughput.
+_BATCH_LOCK = threading.Lock()
+
+
+def run_batch(P, out, chunksize: int = 0) -> None:
+    """:func:`batch_metrics`, serialized across threads (see ``_BATCH_LOCK``).
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, N_PARAMS)
+    out : ndarray, shape (n, N_METRICS)
+        Filled in place.
+    chunksize : int, optional
+        Rows per numba work item (``numba.parallel_chunksize``); 0: numba's default.
+    """
+    import numba
+
+    with _BATCH_LOCK, numba.parallel_chunksize(chunksize):
+        batch_metrics(P, out)

@@ -20,7 +20,6 @@ import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from . import _kernel as K
@@ -369,8 +368,7 @@ def _run(P, valid, progress):
     bounds = np.linspace(0, n, min(N_CHUNKS, max(n, 1)) + 1).round().astype(int)
     for a, b in zip(bounds[:-1], bounds[1:]):
         if b > a:
-            with numba.parallel_chunksize(_THREAD_ROWS):
-                K.batch_metrics(rows[a:b], res[a:b])
+            K.run_batch(rows[a:b], res[a:b], chunksize=_THREAD_ROWS)
         if progress is not None and b < n:
             progress(b / n)
     out.reshape(-1, K.N_METRICS)[idx] = res

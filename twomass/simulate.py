@@ -179,7 +179,7 @@ def simulate_batch(scenarios: Iterable[Scenario]) -> dict[str, np.ndarray]:
         P[i] = _params(s, _steps(s, 2001))
     out = np.empty((len(scenarios), K.N_METRICS))
     if len(scenarios):
-        K.batch_metrics(P, out)
+        K.run_batch(P, out)
     res = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
     res["stable"] = res["stable"] > 0.5
     return res
