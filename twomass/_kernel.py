@@ -22,7 +22,7 @@ import math
 import threading
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, parallel_chunksize, prange
 
 # parameter vector layout (P_SPW: set-point weight β of the proportional term, 1 = PI, 0 = I-P)
 P_JM, P_JL, P_KS, P_KP, P_KI, P_A, P_B, P_JN, P_WO, P_BL, P_LIM, P_AW, P_TS, P_REF, P_DIST, \
@@ -659,7 +659,5 @@ def run_batch(P, out, chunksize: int = 0) -> None:
     chunksize : int, optional
         Rows per numba work item (``numba.parallel_chunksize``); 0: numba's default.
     """
-    import numba
-
-    with _BATCH_LOCK, numba.parallel_chunksize(chunksize):
+    with _BATCH_LOCK, parallel_chunksize(chunksize):
         batch_metrics(P, out)

@@ -49,14 +49,17 @@ def log_format() -> CustomJSTickFormatter:
     return CustomJSTickFormatter(code="return Number(Math.pow(10, tick).toPrecision(3)).toString()")
 
 
+def _finite(v) -> bool:
+    """A finite real number (not a bool)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def clean(v):
     """A finite float without the noise of slider steps (0.22999999999999998 -> 0.23).
 
     Anything else (None, NaN, a string) is returned as it is, for the server's check to refuse.
     """
-    if isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v):
-        return float(f"{float(v):.12g}")
-    return v
+    return float(f"{float(v):.12g}") if _finite(v) else v
 
 
 def same(a, b) -> bool:
@@ -146,7 +149,7 @@ class LogSlider(Control):
             self._changed)
 
     def _changed(self, v):
-        if isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v):
+        if _finite(v):
             v = float(f"{10 ** min(max(float(v), -300.0), 300.0):.3g}")
         self._ask({self.field: v})
 

@@ -25,7 +25,8 @@ from .compute import OBSERVERS, VARIANT_METRICS, compute, variants
 from .controls import Controls, same
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .robustness_view import RobustnessView
-from .state import FIELDS, DashboardState, check_value, parse_query, repair, to_query
+from .state import (FIELDS, DashboardState, check_value, parse_query, repair, to_query,
+                    value_text)
 from .tables import gains_html, gains_rows, table_pane, variants_html
 
 log = logging.getLogger("twomass.app")
@@ -91,14 +92,6 @@ def release_memory(session_context) -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
     except (OSError, AttributeError):  # not glibc
         pass
-
-
-def _shown(value) -> str:
-    if isinstance(value, float):
-        return "off" if math.isinf(value) else f"{value:.6g}"
-    if value is None:
-        return "from the design"
-    return repr(value) if isinstance(value, str) else str(value)
 
 
 class Dashboard(pn.viewable.Viewer):
@@ -182,13 +175,9 @@ class Dashboard(pn.viewable.Viewer):
             try:
                 taken[name] = check_value(name, value)
             except ValueError as exc:
-                now = _shown(getattr(self.state, name))
+                now = value_text(getattr(self.state, name))
                 notices.append(f"{source}: {name} {exc}; kept {now}")
-        with pn.io.hold():
-            notices += self._apply(taken, source)
-            self._log(notices)
-            self._show(notices)
-        return not notices
+        return not self._apply(taken, source, notices)
 
     def refuse(self, source: str, message: str) -> None:
         """A notice for an event that cannot be asked for (e.g. on a disabled control)."""
@@ -218,25 +207,28 @@ class Dashboard(pn.viewable.Viewer):
         list of str
             Every notice, shown in the page.
         """
-        notices = [f"{source}: {n}" for n in notices]
-        with pn.io.hold():
-            notices += self._apply(values, source)
-            self._log(notices)
-            self._show(notices)
-        return notices
+        return self._apply(values, source, [f"{source}: {n}" for n in notices])
 
-    def _apply(self, values: dict, source: str) -> list[str]:
-        """Set valid values (repaired against the current state); notices for what was not."""
+    def _apply(self, values: dict, source: str, notices: list[str]) -> list[str]:
+        """Set valid values (repaired against the current state) and show every notice.
+
+        ``notices`` are the ones the caller already has; the cross-field refusals are added.
+        Returns all of them.
+        """
         current = {k: getattr(self.state, k) for k in FIELDS}
         given = {k: v for k, v in values.items() if k in FIELDS}
         repaired, refused = repair({**current, **given}, current)
-        notices = [f"{source}: {k}={_shown(given[k])} refused: {why}; kept {_shown(current[k])}"
-                   for k, why in refused]
+        notices = list(notices) + [
+            f"{source}: {k}={value_text(given[k])} refused: {why}; kept {value_text(current[k])}"
+            for k, why in refused]
         changed = {k: v for k, v in repaired.items() if not same(v, current[k])}
         if "view" in values and values["view"] != self.state.view:
             changed["view"] = values["view"]
-        if changed:
-            self.state.param.update(**changed)
+        with pn.io.hold():
+            if changed:
+                self.state.param.update(**changed)
+            self._log(notices)
+            self._show(notices)
         return notices
 
     @staticmethod
@@ -252,7 +244,7 @@ class Dashboard(pn.viewable.Viewer):
         if name in PRESETS:
             self.request(preset_values(name), f"Preset {name!r}")
         elif name != CUSTOM:
-            self.refuse("Preset", f"{_shown(name)} is not a preset")
+            self.refuse("Preset", f"{value_text(name)} is not a preset")
         self._show_preset()
 
     def _show_preset(self):
@@ -384,7 +376,7 @@ class Dashboard(pn.viewable.Viewer):
         """Layout only: which observer columns are shown (their data is sent if it is due)."""
         with pn.io.hold():
             self._show_columns()
-            self.controls.items["view"].show(self._in_use())
+            self.controls.items["view"].show()
             self._push()
             self._publish_url()
 

@@ -19,6 +19,8 @@ from bokeh.plotting import figure
 import twomass as tm
 
 from .compat import refuse_unknown_choices
+from .controls import same
+from .state import value_text
 
 OBSERVERS = ("fast", "slow")
 AXES = {"err_JL": "load inertia error", "err_JM": "motor inertia error",
@@ -30,18 +32,6 @@ METRICS = {"overshoot": ("ω_L overshoot", (0.0, 1.0)), "dip": ("load-step dip o
 LOG_LO, LOG_HI = math.log10(0.05), math.log10(20.0)
 CELLS = (10, 20, 30, 50)
 BEYOND = 1e300     # stands for inf in the image (drawn in the mapper's high colour)
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, float) and isinstance(b, float):
-        return a == b or abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
-    return a == b
-
-
-def _text(v) -> str:
-    if isinstance(v, float):
-        return "off" if math.isinf(v) else f"{v:.6g}"
-    return "from the design" if v is None else str(v)
 
 
 def map_image(m: tm.RobustnessMap, observer: str, metric: str) -> np.ndarray:
@@ -232,8 +222,8 @@ class RobustnessView(pn.viewable.Viewer):
             if name in ("inertia_ratio", axis, "view"):
                 continue
             was = getattr(self._base, name)
-            if not _same(was, now[name]):
-                out.append(f"{name} = {_text(was)} (now {_text(now[name])})")
+            if not same(was, now[name]):
+                out.append(f"{name} = {value_text(was)} (now {value_text(now[name])})")
         return out
 
     def follow_state(self):

@@ -23,6 +23,8 @@ _DEFAULT = tm.Scenario()
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
 QUERY_KEYS = FIELDS + ("view",)
 MAX_NOTICE_VALUE = 40
+#: The text fields and their choices (the view and the Scenario's).
+_CHOICES = {"view": VIEWS, **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
 
@@ -97,6 +99,15 @@ def to_query(values: dict) -> str:
     return urlencode([(k, _format(k, values[k])) for k in QUERY_KEYS])
 
 
+def value_text(value) -> str:
+    """A field value as a notice shows it: "off" for no limit, "from the design" for None."""
+    if isinstance(value, float):
+        return "off" if math.isinf(value) else f"{value:.6g}"
+    if value is None:
+        return "from the design"
+    return repr(value) if isinstance(value, str) else str(value)
+
+
 def _shown(text: str) -> str:
     text = text if len(text) <= MAX_NOTICE_VALUE else text[:MAX_NOTICE_VALUE] + "…"
     return repr(text)
@@ -106,7 +117,7 @@ def _parse_value(state_cls, name, text):
     """Returns (value, note); value None with a note means: keep the default."""
     p = state_cls.param[name]
     t = text.strip()
-    choices = {"view": VIEWS, **tm.scenario.CHOICES}.get(name)
+    choices = _CHOICES.get(name)
     if choices is not None:
         return (t, None) if t in choices else (None, f"{name}={_shown(text)} is not one of "
                                                f"{', '.join(choices)}")
@@ -152,7 +163,7 @@ def check_value(name: str, value):
     -------
     The value (floats as float).
     """
-    choices = {"view": VIEWS, **tm.scenario.CHOICES}.get(name)
+    choices = _CHOICES.get(name)
     if choices is not None:
         if not isinstance(value, str) or value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {_shown(str(value))}")
