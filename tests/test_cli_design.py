@@ -14,8 +14,9 @@ import pytest
 
 import _reference as ref
 from _reference import approx
-from twomass import TwoMassPlant
+from twomass import Scenario, ScenarioError, TwoMassPlant
 from twomass.cli import main
+from twomass.scenario import BOUNDS
 
 SQ2, SQ5 = math.sqrt(2.0), math.sqrt(5.0)
 
@@ -270,3 +271,139 @@ def test_error_names_the_field(capsys):
 def test_no_command():
     res = subprocess.run(ENTRY_POINTS["module"], capture_output=True, text=True, timeout=60)
     check_error(res)
+
+
+# -- issue 12: overflow, the Scenario bounds, ASCII numbers only ------------------------------
+def in_process_error(capsys, *args):
+    """main() in-process on bad arguments: the one stderr line (exit code 2 asserted)."""
+    with pytest.raises(SystemExit) as info:
+        main(["design", *args])
+    assert info.value.code == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "Traceback" not in out.err
+    assert out.err.endswith("\n") and out.err.count("\n") == 1, out.err
+    return out.err
+
+
+OVERFLOW = [
+    (["--fast-H", "1e308"], "--fast-H"),
+    (["--gamma1", "1e200"], "--gamma1"),
+    (["--gamma2", "1e200"], "--gamma2"),
+    (["--gamma3", "1e200"], "--gamma3"),
+    (["--J-total", "1e308", "--K-s", "1e-308"], "--J-total"),
+    (["--K-s", "1e-308"], "--K-s"),
+    (["--J-total", "1e-308"], "--J-total"),
+    (["--slow-r", "1e308"], "--slow-r"),
+    (["--inertia-ratio", "1e308"], "--inertia-ratio"),
+]
+
+
+@pytest.mark.parametrize("args, option", OVERFLOW, ids=[" ".join(a) for a, _ in OVERFLOW])
+def test_extreme_values_are_one_line_errors(args, option, capsys):
+    err = in_process_error(capsys, "--inertia-ratio", "1", *args)
+    assert option in err, err
+
+
+@pytest.mark.parametrize("args", [a for a, _ in OVERFLOW[:5]], ids=lambda a: " ".join(a))
+def test_extreme_values_subprocess(args):
+    check_error(run("module", "design", "--inertia-ratio", "1", *args))
+
+
+DESIGN_FIELDS = ["inertia_ratio", "J_total", "K_s", "slow_r", "fast_H", "gamma1", "gamma2",
+                 "gamma3"]
+OPTION = {"inertia_ratio": "--inertia-ratio", "J_total": "--J-total", "K_s": "--K-s",
+          "slow_r": "--slow-r", "fast_H": "--fast-H", "gamma1": "--gamma1", "gamma2": "--gamma2",
+          "gamma3": "--gamma3"}
+
+
+def _outside(name):
+    lo, hi = BOUNDS[name]
+    return [math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf), -hi, 2 * hi]
+
+
+@pytest.mark.parametrize("name", DESIGN_FIELDS)
+def test_scenario_bounds_apply(name, capsys):
+    """The design takes exactly what a Scenario takes: same ranges, same message."""
+    for value in _outside(name):
+        with pytest.raises(ScenarioError) as info:
+            Scenario(**{name: value})
+        err = in_process_error(capsys, "--inertia-ratio", "1", f"{OPTION[name]}={value!r}")
+        assert OPTION[name] in err and str(info.value) in err, err
+
+
+def test_gamma_below_bound_refused(capsys):
+    err = in_process_error(capsys, "--inertia-ratio", "1", "--gamma1", "1")
+    assert "--gamma1" in err and "gamma1 must be in [1.05, 10]" in err
+
+
+@pytest.mark.parametrize("name", DESIGN_FIELDS)
+def test_bounds_are_closed(name, capsys):
+    """Each bound itself passes the argument check (it may still admit no design)."""
+    for value in BOUNDS[name]:
+        args = ["design", "--inertia-ratio", "1", OPTION[name], repr(value), "--json"]
+        try:
+            code = main(args)
+        except SystemExit as exc:
+            code = exc.code
+        out = capsys.readouterr()
+        assert "must be in" not in out.err, out.err
+        assert code == 0 or "design" in out.err, out.err
+
+
+CORNERS = [(R, J, K) for R in BOUNDS["inertia_ratio"] for J in BOUNDS["J_total"]
+           for K in BOUNDS["K_s"]]
+
+
+@pytest.mark.parametrize("R, J, K", CORNERS)
+@pytest.mark.parametrize("extra", [[], ["--fast-H", "10", "--gamma1", "10", "--gamma2", "10",
+                                        "--gamma3", "10"], ["--slow-r", "0.01"],
+                                   ["--fast-H", "1.01", "--gamma1", "1.05"]],
+                         ids=["default", "max", "slow-r-min", "min"])
+def test_corners_of_the_bounds(R, J, K, extra, capsys):
+    """At the corners of the ranges: a report, or one line naming why (never a traceback)."""
+    args = ["design", "--inertia-ratio", repr(R), "--J-total", repr(J), "--K-s", repr(K),
+            *extra, "--json"]
+    try:
+        code = main(args)
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    if code == 0:
+        strict_json(out.out)
+    else:
+        assert code == 2 and out.out == "" and out.err.count("\n") == 1, out.err
+
+
+def _digits(text, zero):
+    return "".join(chr(ord(zero) + int(c)) if c.isdigit() else c for c in text)
+
+
+VALID = {"inertia_ratio": "2.5", "J_total": "3.0", "K_s": "4.0", "slow_r": "2.0",
+         "fast_H": "2.25", "gamma1": "3.0", "gamma2": "2.5", "gamma3": "2.25"}
+EXOTIC_FORMS = {
+    "arabic-indic": lambda t: _digits(t, "\u0660"),
+    "fullwidth": lambda t: _digits(t, "\uff10"),
+    "devanagari": lambda t: _digits(t, "\u0966"),
+    "underscore": lambda t: t + "_0",
+    "leading-underscore": lambda t: "0_" + t,
+    "nbsp": lambda t: "\u00a0" + t,
+}
+
+
+@pytest.mark.parametrize("form", list(EXOTIC_FORMS))
+@pytest.mark.parametrize("name", DESIGN_FIELDS)
+def test_exotic_number_forms_refused(name, form, capsys):
+    text = EXOTIC_FORMS[form](VALID[name])
+    assert float(text) == float(VALID[name])            # what float() would have accepted
+    base = [] if name == "inertia_ratio" else ["--inertia-ratio", "1"]
+    main(["design", *base, OPTION[name], VALID[name], "--json"])   # the ASCII form is fine
+    capsys.readouterr()
+    err = in_process_error(capsys, *base, OPTION[name], text)
+    assert OPTION[name] in err and "ASCII" in err, err
+
+
+@pytest.mark.parametrize("text", ["\u0661", "1_0"])
+def test_exotic_number_forms_subprocess(text):
+    res = run("script", "design", "--inertia-ratio", text)
+    check_error(res)
+    assert "--inertia-ratio" in res.stderr

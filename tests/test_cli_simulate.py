@@ -289,3 +289,106 @@ def test_bad_values_subprocess(args):
     assert proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+# ------------------------------------------------------------ issue 12
+def _one_line_error(code, out, err, option):
+    assert code == 2
+    assert out == ""
+    assert "Traceback" not in err
+    assert err.endswith("\n") and err.count("\n") == 1, err
+    assert option in err, err
+
+
+def test_csv_empty_name_is_an_error(capsys):
+    _one_line_error(*_run(["simulate", "--csv", ""], capsys), "--csv")
+
+
+def test_csv_empty_name_subprocess():
+    proc = _cli("simulate", "--csv", "", "--json")
+    _one_line_error(proc.returncode, proc.stdout, proc.stderr, "--csv")
+
+
+@pytest.mark.parametrize("target", ["dir", "missing-dir", "nul"])
+def test_csv_unwritable_paths_name_the_option(target, tmp_path, capsys):
+    path = {"dir": str(tmp_path), "missing-dir": str(tmp_path / "no" / "x.csv"),
+            "nul": str(tmp_path / "a\0b.csv")}[target]
+    code, out, err = _run(["simulate", "--json", "--n-points", "11", "--csv", path], capsys)
+    _one_line_error(code, out, err, "--csv")
+    assert "cannot write" in err
+
+
+def _flag(name):
+    return "--" + name.replace("_", "-")
+
+
+def _digits(text, zero):
+    return "".join(chr(ord(zero) + int(c)) if c.isdigit() else c for c in text)
+
+
+EXOTIC_FORMS = {
+    "arabic-indic": lambda t: _digits(t, "\u0660"),
+    "fullwidth": lambda t: _digits(t, "\uff10"),
+    "underscore": lambda t: (t[0] + "0_" + t[1:]) if t[0] in "+-" else "0_" + t,
+    "nbsp": lambda t: t + "\u00a0",
+}
+NUMERIC = [n for n, (_, text, _) in NON_DEFAULT.items()
+           if text is not None and n not in ("observer", "reference_path")
+           and n != "torque_limit"] + ["torque_limit"]
+
+
+@pytest.mark.parametrize("form", list(EXOTIC_FORMS))
+@pytest.mark.parametrize("name", NUMERIC)
+def test_exotic_number_forms_refused(name, form, capsys):
+    flag, _, value = NON_DEFAULT[name]
+    ascii_text = "2.5" if name == "torque_limit" else NON_DEFAULT[name][1]
+    text = EXOTIC_FORMS[form](ascii_text)
+    assert float(text) == float(ascii_text)             # what float() would have accepted
+    # "--flag=text": argparse would take "-0_0.2" for an option, not a negative number
+    code, out, err = _run(["simulate", "--json", "--n-points", "11", f"{flag}={text}"], capsys)
+    _one_line_error(code, out, err, flag)
+    assert "ASCII" in err
+
+
+@pytest.mark.parametrize("text", ["1_01", "\u0661\u0660\u0661", "\uff11\uff10\uff11", "101\u00a0"])
+def test_exotic_n_points_refused(text, capsys):
+    assert int(text) == 101                             # what int() would have accepted
+    code, out, err = _run(["simulate", "--json", "--n-points", text], capsys)
+    _one_line_error(code, out, err, "--n-points")
+
+
+@pytest.mark.parametrize("text", ["5", "100002", "9" * 5000])
+def test_n_points_range_names_the_option(text, capsys):
+    code, out, err = _run(["simulate", "--json", "--n-points", text], capsys)
+    _one_line_error(code, out, err, "--n-points")
+    assert "n_points must be" in err
+
+
+EXTREME = [["--fast-H", "1e308"], ["--gamma1", "1e200"], ["--gamma2", "1e200"],
+           ["--gamma3", "1e200"], ["--J-total", "1e308", "--K-s", "1e-308"],
+           ["--slow-r", "1e308"], ["--torque-limit", "1e400"], ["--t-end", "1" + "0" * 400]]
+
+
+@pytest.mark.parametrize("args", EXTREME, ids=[" ".join(a)[:30] for a in EXTREME])
+def test_extreme_values_name_the_option(args, capsys):
+    code, out, err = _run(["simulate", "--json"] + args, capsys)
+    _one_line_error(code, out, err, args[0])
+
+
+@pytest.mark.parametrize("name", [n for n in NUMERIC if n != "torque_limit"] + ["torque_limit"])
+def test_scenario_bounds_at_parse_time(name, capsys):
+    """Out-of-range values are refused naming the flag, with Scenario's own message."""
+    from twomass.scenario import BOUNDS
+
+    lo, hi = BOUNDS[name]
+    for value in (math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf)):
+        with pytest.raises(ValueError) as info:
+            Scenario(**{name: value})
+        code, out, err = _run(["simulate", "--json", f"{_flag(name)}={value!r}"], capsys)
+        _one_line_error(code, out, err, _flag(name))
+        assert str(info.value) in err, err
+
+
+def test_torque_limit_minus_inf_names_the_option(capsys):
+    code, out, err = _run(["simulate", "--json", "--torque-limit", "-inf"], capsys)
+    _one_line_error(code, out, err, "--torque-limit")

@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import dataclasses
+import fractions
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -378,3 +380,78 @@ def test_scenario_error_names_the_fields(changes, fields):
     assert isinstance(info.value, ValueError)
     assert info.value.fields == fields
     assert fields[0] in str(info.value)
+
+
+# -- issue 12: huge integers, odd keys, the stated sample_time limits -----------------------
+HUGE = {"10**400": 10 ** 400, "-10**400": -10 ** 400, "10**5000": 10 ** 5000,
+        "Fraction": fractions.Fraction(10 ** 400, 3)}
+
+
+@pytest.mark.parametrize("name", list(BOUNDS))
+@pytest.mark.parametrize("huge", list(HUGE.values()), ids=list(HUGE))
+def test_huge_numbers_rejected_naming_the_field(name, huge):
+    """Beyond the float range (OverflowError in float()) is out of range, not a crash."""
+    kw = _base_for(name)
+    for make in (lambda: Scenario(**kw, **{name: huge}),
+                 lambda: Scenario.from_dict({**kw, name: huge})):
+        with pytest.raises(twomass.ScenarioError) as info:
+            make()
+        msg = str(info.value)
+        assert info.value.fields == (name,)
+        assert msg.startswith(f"{name} must be"), msg
+        assert len(msg) < 200, msg                      # not 400 digits (nor 5000: no repr)
+
+
+@pytest.mark.parametrize("data, key", [
+    ({1: 2, "K_s": 3.0}, "1"),
+    ({"K_s": 3.0, None: 1}, "None"),
+    ({("K_s",): 3.0}, "('K_s',)"),
+    ({"zzz": 1, 2.5: 3}, "2.5"),
+    ({b"K_s": 3.0}, "b'K_s'"),
+    ({10 ** 5000: 1}, "integer"),
+])
+def test_from_dict_non_string_keys_rejected(data, key):
+    with pytest.raises(ValueError) as info:
+        Scenario.from_dict(data)
+    msg = str(info.value)
+    assert "field names must be strings" in msg and key in msg, msg
+    assert len(msg) < 200
+
+
+def test_from_dict_unknown_keys_still_named():
+    with pytest.raises(ValueError, match="unknown scenario field.*'bogus'.*'zz'"):
+        Scenario.from_dict({"zz": 1, "K_s": 2.0, "bogus": 3})
+
+
+_INTERVAL = re.compile(r"= \[([^,\]]+), ([^\]]+)\], got")
+
+
+@pytest.mark.parametrize("t_end", [7.0, 0.1234567, 50.0, 1000.0, 0.3, 0.7, 3.0, 123.456, 0.1,
+                                   1.0, 0.9999999])
+def test_sample_time_limits_as_stated_are_accepted(t_end):
+    """The interval the message states is exact: both ends are accepted, the next floats not."""
+    kw = dict(t_end=t_end, disturbance_time=0.0)
+    with pytest.raises(twomass.ScenarioError) as info:
+        Scenario(**kw, sample_time=t_end / MAX_SAMPLES / 3)
+    assert info.value.fields == ("sample_time", "t_end")
+    found = _INTERVAL.search(str(info.value))
+    assert found, str(info.value)
+    lo, hi = (float(x) for x in found.groups())
+    assert lo == pytest.approx(t_end / MAX_SAMPLES, rel=1e-15)     # the documented minimum
+    assert hi == min(t_end, BOUNDS["sample_time"][1])
+    assert Scenario(**kw, sample_time=lo).sample_time == lo
+    assert Scenario(**kw, sample_time=hi).sample_time == hi
+    for outside in (math.nextafter(lo, 0.0), math.nextafter(hi, math.inf)):
+        with pytest.raises(ValueError, match="sample_time"):
+            Scenario(**kw, sample_time=outside)
+
+
+@pytest.mark.parametrize("t_end", [0.1234567, 7.0, 999.99999999])
+def test_disturbance_time_limit_as_stated_is_accepted(t_end):
+    with pytest.raises(twomass.ScenarioError) as info:
+        Scenario(t_end=t_end, disturbance_time=1000.0 if t_end < 1000 else 0.0)
+    found = re.search(r"t_end = ([^\]]+)\]", str(info.value))
+    assert found, str(info.value)
+    stated = float(found.group(1))
+    assert stated == t_end
+    assert Scenario(t_end=t_end, disturbance_time=stated).disturbance_time == t_end

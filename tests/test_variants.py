@@ -201,10 +201,11 @@ def test_design_cli_variants(capsys):
     assert ref.indices(poly)[:2] == approx([3.0, 2.5], rel=1e-9)
 
 
-@pytest.mark.parametrize("args, word", [(["--fast-H", "1"], "H must be > 1"),
+# out of Scenario's bounds (fast_H >= 1.01, gammas >= 1.05): refused as the option is parsed
+@pytest.mark.parametrize("args, word", [(["--fast-H", "1"], "fast_H must be in [1.01, 10]"),
                                         (["--gamma1", "10", "--gamma2", "1.05", "--gamma3", "1.05"],
                                          "a fast design needs 0 < q < 1"),
-                                        (["--gamma2", "-1"], "indices")])
+                                        (["--gamma2=-1"], "gamma2 must be in [1.05, 10]")])
 def test_design_cli_variant_errors(args, word, capsys):
     with pytest.raises(SystemExit) as info:
         main(["design", "--inertia-ratio", "1", *args])

@@ -19,10 +19,11 @@ __all__ = ["TwoMassPlant", "DisturbanceObserver", "FastDesign", "SlowDesign", "P
            "cdm"]
 
 from .scenario import Scenario, ScenarioError  # noqa: E402
-from .simulate import SimResult, compute_metrics, simulate, simulate_batch, warmup  # noqa: E402
+from .simulate import (SimResult, compute_metrics, simulate, simulate_batch,  # noqa: E402
+                       simulation_steps, warmup)
 
 __all__ += ["Scenario", "ScenarioError", "SimResult", "simulate", "simulate_batch", "compute_metrics",
-            "warmup"]
+            "warmup", "simulation_steps"]
 
 from . import sampled  # noqa: E402
 from .robustness import RobustnessMap, robustness_map  # noqa: E402

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+
+from ._validate import check_range, parse_number
 
 __all__ = ["main"]
 
@@ -75,29 +76,52 @@ def _table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
-    return value
+def _field_type(name: str):
+    """The argparse type of the Scenario field ``name``.
+
+    ASCII number text only (:func:`twomass._validate.parse_number`), within the field's
+    :data:`~twomass.scenario.BOUNDS` (``torque_limit`` also ``inf``); otherwise argparse's
+    one-line error, which names the option, with Scenario's own message.
+    """
+    from .scenario import BOUNDS
+
+    lo, hi = BOUNDS[name]
+    allow_inf = name == "torque_limit"
+
+    def parse(text: str) -> float:
+        try:
+            return check_range(name, parse_number(text, name, allow_inf=allow_inf), lo, hi,
+                               allow_inf=allow_inf)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = name
+    return parse
+
+
+def _range_help(name: str, text: str) -> str:
+    from .scenario import BOUNDS
+
+    return f"{text}, in [{BOUNDS[name][0]:g}, {BOUNDS[name][1]:g}]"
 
 
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="twomass", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("design", help="design both observers for one plant")
-    d.add_argument("--inertia-ratio", type=_finite_float, required=True, help="R0 = J_L/J_M")
-    d.add_argument("--J-total", type=_finite_float, default=1.0, help="J_M + J_L")
-    d.add_argument("--K-s", type=_finite_float, default=1.0, help="shaft stiffness")
-    d.add_argument("--slow-r", type=_finite_float, default=None, help="slow observer r (default p)")
-    d.add_argument("--fast-H", type=_finite_float, default=None,
-                   help="fixed resonance ratio H of the fast design (default: from the indices)")
+    for flag, name, default, text in (
+            ("--inertia-ratio", "inertia_ratio", None, "R0 = J_L/J_M"),
+            ("--J-total", "J_total", 1.0, "J_M + J_L"),
+            ("--K-s", "K_s", 1.0, "shaft stiffness"),
+            ("--slow-r", "slow_r", None, "slow observer r (default p)"),
+            ("--fast-H", "fast_H", None,
+             "fixed resonance ratio H of the fast design (default: from the indices)")):
+        d.add_argument(flag, type=_field_type(name), default=default,
+                       required=name == "inertia_ratio", help=_range_help(name, text))
     for i, g in enumerate((2.5, 2.0, 2.0), start=1):
-        d.add_argument(f"--gamma{i}", type=_finite_float, default=g,
-                       help=f"target stability index γ_{i} (default {g:g})")
+        d.add_argument(f"--gamma{i}", type=_field_type(f"gamma{i}"), default=g,
+                       help=_range_help(f"gamma{i}", f"target stability index γ_{i} "
+                                                     f"(default {g:g})"))
     d.add_argument("--json", action="store_true", help="print JSON")
     w = sub.add_parser("warmup", help="compile the simulation kernels into numba's cache")
     w.set_defaults(run=lambda args: print(f"kernels ready in {__import__('twomass').warmup():.1f} s"))
@@ -106,7 +130,7 @@ def _build_parser() -> argparse.ArgumentParser:
     except ImportError:  # pragma: no cover - simulation not installed
         pass
     else:
-        add_simulate_parser(sub, _finite_float)
+        add_simulate_parser(sub, _field_type)
     return parser
 
 

@@ -16,15 +16,15 @@ the inertia ratio (``metrics[obs][name][i, j]`` is error ``error[i]`` at ratio
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import _kernel as K
+from ._validate import brief, check_finite
 from .scenario import BOUNDS, OBSERVERS, Scenario
-from .simulate import METRIC_NAMES, _check_n_points, _params, _steps
+from .simulate import MAX_BATCH_RUNS, METRIC_NAMES, _check_n_points, _params, _steps
 
 __all__ = ["RobustnessMap", "robustness_map", "ERROR_AXES", "RATIO_RANGE", "ERROR_RANGE",
            "MAX_RUNS"]
@@ -38,8 +38,8 @@ RATIO_RANGE = BOUNDS["inertia_ratio"]
 #: Swept model error range (linear, endpoints included).
 ERROR_RANGE = (-0.5, 0.5)
 
-#: Most simulations one map may run: n_ratio * n_error * len(observers).
-MAX_RUNS = 40_000
+#: Most simulations one map may run: n_ratio * n_error * len(observers) (simulate_batch's bound).
+MAX_RUNS = MAX_BATCH_RUNS
 
 #: Grid points per axis: [min, max].
 N_RANGE = (2, 200)
@@ -263,10 +263,10 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
 
 # ---------------------------------------------------------------- internals
 def _finite(name, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-            or not math.isfinite(float(value)):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    return float(value)
+    try:
+        return check_finite(name, value)       # also a huge int: a ValueError, no OverflowError
+    except ValueError:
+        raise ValueError(f"{name} must be a finite real number, got {brief(value)}") from None
 
 
 def _check_n(name, value) -> int:

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
-from ._validate import check_range
+from ._validate import brief, check_range
 from .loops import REFERENCE_PATHS
 
 __all__ = ["Scenario", "ScenarioError", "BOUNDS", "OBSERVERS", "REFERENCE_PATHS", "CHOICES",
@@ -112,8 +112,8 @@ class Scenario:
     anti_windup : bool
         Back-calculation anti-windup of the PI integrator.
     sample_time : float
-        Controller period (s), 0 for continuous; at most t_end and
-        t_end / sample_time <= 200 000.
+        Controller period (s), 0 for continuous, or in
+        [t_end / 200 000, min(t_end, 1)] (at most 200 000 controller samples).
     fast_H : float or None
         Fixed resonance ratio H of the fast design, in [1.01, 10] (Yuki's
         √5); the PI gains then meet gamma1, gamma2 only and gamma3 does not
@@ -132,7 +132,9 @@ class Scenario:
     ------
     ScenarioError
         A ``ValueError`` naming the field and its range, or the fields whose
-        combination admits no design; its ``fields`` attribute lists them.
+        combination admits no design; its ``fields`` attribute lists them. A number beyond
+        the float range (``10**400``) is out of range too. A range that depends on other
+        fields is stated exactly: the limits printed are accepted.
     """
 
     inertia_ratio: float = 1.0
@@ -175,13 +177,14 @@ class Scenario:
             except ValueError as exc:
                 raise ScenarioError(str(exc), (name,)) from None
             object.__setattr__(self, name, value)
+        # the limits are stated with repr: the value printed is the exact limit, and accepted
         if self.disturbance_time > self.t_end:
-            raise ScenarioError(f"disturbance_time must be in [0, t_end = {self.t_end:g}], "
+            raise ScenarioError(f"disturbance_time must be in [0, t_end = {self.t_end!r}], "
                                 f"got {self.disturbance_time!r}", ("disturbance_time", "t_end"))
-        if self.sample_time > 0 and (self.sample_time > self.t_end
-                                     or self.t_end / self.sample_time > MAX_SAMPLES):
-            raise ScenarioError(f"sample_time must be 0 or in [t_end/{MAX_SAMPLES}, t_end] = "
-                                f"[{self.t_end / MAX_SAMPLES:g}, {self.t_end:g}], "
+        lo, hi = _sample_time_range(self.t_end)
+        if self.sample_time > 0 and not lo <= self.sample_time <= hi:
+            raise ScenarioError(f"sample_time must be 0 or in [t_end/{MAX_SAMPLES}, "
+                                f"min(t_end, {BOUNDS['sample_time'][1]:g})] = [{lo!r}, {hi!r}], "
                                 f"got {self.sample_time!r}", ("sample_time", "t_end"))
         _designs(*self._design_key())       # raises naming the fields that admit no design
 
@@ -281,7 +284,7 @@ class Scenario:
         Parameters
         ----------
         data : mapping
-            Field values; missing fields take their defaults;
+            Field values by name (str keys only); missing fields take their defaults;
             ``torque_limit`` may be ``None``, ``"off"`` or ``"inf"`` (no limit).
 
         Returns
@@ -289,14 +292,23 @@ class Scenario:
         Scenario
         """
         names = {f.name for f in fields(cls)}
+        for key in data:
+            if not isinstance(key, str):
+                raise ValueError(f"scenario field names must be strings, got {brief(key)} "
+                                 f"({type(key).__name__})")
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ValueError(f"unknown scenario field(s): {', '.join(map(str, unknown))}")
+            raise ValueError(f"unknown scenario field(s): {', '.join(map(brief, unknown))}")
         data = dict(data)
-        if "torque_limit" in data and (data["torque_limit"] is None
-                                       or str(data["torque_limit"]).lower() in ("off", "inf")):
+        limit = data.get("torque_limit", 0.0)
+        if limit is None or (isinstance(limit, str) and limit.lower() in ("off", "inf")):
             data["torque_limit"] = math.inf
         return cls(**data)
+
+
+def _sample_time_range(t_end: float) -> tuple[float, float]:
+    """Closed range of a non-zero sample_time: [t_end / MAX_SAMPLES, min(t_end, bound)] (s)."""
+    return t_end / MAX_SAMPLES, min(t_end, BOUNDS["sample_time"][1])
 
 
 _MANABE = (2.5, 2.0, 2.0)

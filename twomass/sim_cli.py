@@ -33,29 +33,55 @@ def json_safe(value):
     return value
 
 
-def _limit(text: str) -> float:
+def _type_error(func):
+    """An argparse type from ``func(text)``: its ValueError becomes argparse's one-line error."""
     import argparse
 
-    if text.lower() in ("off", "inf", "none"):
-        return math.inf
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number or 'off': {text!r}") from None
-    if math.isnan(value):
-        raise argparse.ArgumentTypeError("must not be nan")
-    return value
+    def parse(text):
+        try:
+            return func(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = func.__name__
+    return parse
 
 
-def add_simulate_parser(sub, finite_float) -> None:
+def _limit_type(number_type):
+    """``--torque-limit``: 'off' or 'none' (any case) for no limit, else a torque_limit number."""
+    def torque_limit(text: str) -> float:
+        return math.inf if text.lower() in ("off", "none") else number_type("torque_limit")(text)
+
+    return torque_limit
+
+
+def _n_points(text: str) -> int:
+    from ._validate import parse_integer
+    from .simulate import _check_n_points
+
+    return _check_n_points(parse_integer(text, "n_points"))
+
+
+def _csv_path(text: str) -> str:
+    from ._validate import brief
+
+    if not text.strip():
+        raise ValueError(f"cannot write {brief(text)}: the file name is empty")
+    if "\0" in text:
+        raise ValueError(f"cannot write {brief(text)}: a file name has no NUL character")
+    return text
+
+
+def add_simulate_parser(sub, number_type) -> None:
     """Register the ``simulate`` sub-command.
 
     Parameters
     ----------
     sub : argparse._SubParsersAction
         The sub-parsers of the ``twomass`` parser.
-    finite_float : callable
-        Argument type that accepts finite floats only.
+    number_type : callable
+        ``number_type(field)`` is the argparse type of a numeric Scenario field: ASCII number
+        text within the field's bounds.
 
     Returns
     -------
@@ -71,12 +97,15 @@ def add_simulate_parser(sub, finite_float) -> None:
         elif f.name == "anti_windup":
             p.add_argument(flag, action="store_true", help="back-calculation anti-windup")
         elif f.name == "torque_limit":
-            p.add_argument(flag, type=_limit, default=f.default, help="limit, or 'off'")
+            p.add_argument(flag, type=_limit_type(number_type), default=f.default,
+                           help="limit, or 'off'")
         else:
-            p.add_argument(flag, type=finite_float, default=f.default,
+            p.add_argument(flag, type=number_type(f.name), default=f.default,
                            help="default: from the design" if f.name in OPTIONAL else None)
-    p.add_argument("--n-points", type=int, default=2001, help="output samples")
-    p.add_argument("--csv", metavar="FILE", help="write the time responses as CSV")
+    p.add_argument("--n-points", type=_type_error(_n_points), default=2001,
+                   help="output samples (11 .. 100001)")
+    p.add_argument("--csv", metavar="FILE", type=_type_error(_csv_path),
+                   help="write the time responses as CSV")
     p.add_argument("--json", action="store_true", help="print scenario and metrics as JSON")
     p.set_defaults(run=_run)
 
@@ -87,7 +116,7 @@ def _run(args) -> None:
 
     scenario = Scenario(**{f.name: getattr(args, f.name) for f in fields(Scenario)})
     result = simulate(scenario, n_points=args.n_points)
-    if args.csv:
+    if args.csv is not None:
         try:
             with open(args.csv, "w", newline="") as fh:
                 w = csv.writer(fh)
@@ -95,8 +124,11 @@ def _run(args) -> None:
                 cols = [getattr(result, c) for c in _CHANNELS]
                 for row in zip(*cols):
                     w.writerow([repr(float(v)) for v in row])
-        except OSError as exc:
-            raise ValueError(f"cannot write {args.csv}: {exc.strerror}") from None
+        except (OSError, ValueError) as exc:
+            from ._validate import brief
+
+            why = getattr(exc, "strerror", None) or str(exc)
+            raise ValueError(f"--csv: cannot write {brief(args.csv)}: {why}") from None
     if args.json:
         print(json.dumps(json_safe({"scenario": scenario.to_dict(), "metrics": result.metrics})))
     else:

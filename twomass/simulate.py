@@ -23,9 +23,10 @@ the result is limited only by where the switches are located (to ~1e-13 s).
 """
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterable, Sized
 from dataclasses import dataclass, field
-from typing import Iterable
 
 import numpy as np
 
@@ -33,13 +34,22 @@ from . import _kernel as K
 from .loops import design_observer, setpoint_weight
 from .scenario import Scenario
 
-__all__ = ["SimResult", "simulate", "simulate_batch", "compute_metrics", "warmup", "METRIC_NAMES"]
+__all__ = ["SimResult", "simulate", "simulate_batch", "simulation_steps", "compute_metrics",
+           "warmup", "METRIC_NAMES", "MAX_STEPS", "MAX_BATCH_RUNS", "MAX_BATCH_STEPS"]
 
 #: Keys of :attr:`SimResult.metrics`, in kernel order.
 METRIC_NAMES = ("overshoot", "settling_time", "dip", "recovery_time", "peak_torque",
                 "saturation_fraction", "iae", "stable")
 
+#: Most internal integration steps one :func:`simulate` run may take.
 MAX_STEPS = 2_000_000
+
+#: Most scenarios one :func:`simulate_batch` may take (the robustness map's ``MAX_RUNS``).
+MAX_BATCH_RUNS = 40_000
+
+#: Most internal steps one :func:`simulate_batch` may take in all: 40 000 runs of the default
+#: 2000 steps, or 40 runs of MAX_STEPS; about 15 s on two cores.
+MAX_BATCH_STEPS = 80_000_000
 
 
 @dataclass(frozen=True)
@@ -78,16 +88,72 @@ class SimResult:
     diverged_at: float = math.inf
 
 
-def _steps(scenario: Scenario, n_points: int) -> int:
+def _step_count(scenario: Scenario, n_points: int) -> int:
     """Internal steps: the output spacing, subdivided to 1/4 rad of the fastest oscillation."""
-    real = scenario.real_plant()
     spacing = scenario.t_end / (n_points - 1)
-    k = max(1, math.ceil(spacing * real.omega_r / 0.25))
-    n = (n_points - 1) * k
+    return (n_points - 1) * max(1, math.ceil(spacing * scenario.real_plant().omega_r / 0.25))
+
+
+def _steps(scenario: Scenario, n_points: int) -> int:
+    """:func:`_step_count`, or a ValueError above :data:`MAX_STEPS`."""
+    n = _step_count(scenario, n_points)
     if n > MAX_STEPS:
         raise ValueError(f"t_end = {scenario.t_end:g} s is too long for this plant "
-                         f"(omega_r = {real.omega_r:.3g} rad/s): {n} steps > {MAX_STEPS}")
+                         f"(omega_r = {scenario.real_plant().omega_r:.3g} rad/s): "
+                         f"{n} steps > {MAX_STEPS}")
     return n
+
+
+def _check_scenario(scenario, name: str = "scenario") -> Scenario:
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"{name} must be a twomass.Scenario, got {type(scenario).__name__}")
+    return scenario
+
+
+def simulation_steps(scenario: Scenario, n_points: int = 2001) -> int:
+    """The internal integration steps :func:`simulate` takes: a cheap work estimate.
+
+    The output spacing t_end / (n_points - 1) is subdivided into equal steps of at most
+    1/4 rad of the real plant's resonance ω_r (the fastest oscillation). Run time and the
+    run's temporary memory (72 bytes per step) are proportional to the count. Nothing is
+    simulated and nothing is refused: :func:`simulate` refuses counts above
+    :data:`MAX_STEPS` (2 000 000), :func:`simulate_batch` totals above
+    :data:`MAX_BATCH_STEPS`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case.
+    n_points : int, optional
+        Output samples from 0 to t_end (11 .. 100001); 2001 is :func:`simulate`'s and
+        :func:`simulate_batch`'s default.
+
+    Returns
+    -------
+    int
+        A multiple of ``n_points - 1``.
+
+    Examples
+    --------
+    The paper's case: ω_r = 1.77 rad/s, a 0.025 s output spacing is 0.044 rad, one step each.
+
+    >>> from twomass import Scenario, simulation_steps
+    >>> simulation_steps(Scenario())
+    2000
+
+    A 100 times stiffer shaft (ω_r ten times higher), 11 output samples 5 s apart: each
+    spacing of 88.5 rad is cut into 355 steps.
+
+    >>> simulation_steps(Scenario(K_s=100.0), n_points=11)
+    3550
+
+    Above the limit of one run: counted, not refused.
+
+    >>> from twomass.simulate import MAX_STEPS
+    >>> simulation_steps(Scenario(K_s=1e6, t_end=1000.0, disturbance_time=1.0)) > MAX_STEPS
+    True
+    """
+    return _step_count(_check_scenario(scenario), _check_n_points(n_points))
 
 
 def _params(scenario: Scenario, n_steps: int) -> np.ndarray:
@@ -136,10 +202,16 @@ def simulate(scenario: Scenario, *, n_points: int = 2001) -> SimResult:
     Returns
     -------
     SimResult
-        Arrays on the output grid; metrics from the (possibly finer) internal grid.
+        Arrays on the output grid, each owning its ``n_points`` samples (none keeps the
+        internal record alive); metrics from the (possibly finer) internal grid.
+
+    Raises
+    ------
+    ValueError
+        On a bad argument, or above :data:`MAX_STEPS` internal steps
+        (:func:`simulation_steps` tells beforehand).
     """
-    if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario must be a twomass.Scenario, got {type(scenario).__name__}")
+    _check_scenario(scenario)
     n_points = _check_n_points(n_points)
     n_steps = _steps(scenario, n_points)
     p = _params(scenario, n_steps)
@@ -150,10 +222,15 @@ def simulate(scenario: Scenario, *, n_points: int = 2001) -> SimResult:
     K.metrics(t_fine, rec[1], rec[0], rec[2], scenario.ref_step, scenario.disturbance_step,
               scenario.disturbance_time, scenario.torque_limit, diverged, out)
     every = n_steps // (n_points - 1)
-    r = rec[:, ::every]
-    t = t_fine[::every]
+
+    def samples(row):
+        # a copy per channel: a view (or one block for all) would keep the whole record alive
+        return row[::every].copy()
+
+    t = samples(t_fine)
     return SimResult(scenario=scenario, t=t, omega_ref=np.full_like(t, scenario.ref_step),
-                     omega_M=r[0], omega_L=r[1], T_M=r[2], T_s=r[3], T_L=r[5], d_hat=r[4],
+                     omega_M=samples(rec[0]), omega_L=samples(rec[1]), T_M=samples(rec[2]),
+                     T_s=samples(rec[3]), T_L=samples(rec[5]), d_hat=samples(rec[4]),
                      metrics=_metric_dict(out), diverged_at=diverged)
 
 
@@ -170,19 +247,44 @@ def simulate_batch(scenarios: Iterable[Scenario]) -> dict[str, np.ndarray]:
     dict
         ``metric name -> ndarray`` (one entry per scenario, in order); the same
         values :func:`simulate` reports with its default ``n_points``.
+
+    Raises
+    ------
+    ValueError
+        For a non-Scenario or one above :data:`MAX_STEPS`; for more than
+        :data:`MAX_BATCH_RUNS` (40 000) scenarios, or more than :data:`MAX_BATCH_STEPS`
+        (80 000 000, about 15 s on two cores) internal steps in all (the sum of
+        :func:`simulation_steps`), both checked before anything runs.
     """
-    scenarios = list(scenarios)
+    scenarios = _take_batch(scenarios)
+    steps = [_steps(_check_scenario(s, f"scenarios[{i}]"), 2001) for i, s in enumerate(scenarios)]
+    if sum(steps) > MAX_BATCH_STEPS:
+        raise ValueError(f"simulate_batch takes at most MAX_BATCH_STEPS = {MAX_BATCH_STEPS} "
+                         f"internal steps in all, got {sum(steps)} for {len(scenarios)} "
+                         "scenarios (see simulation_steps): split the batch")
     P = np.empty((len(scenarios), K.N_PARAMS))
-    for i, s in enumerate(scenarios):
-        if not isinstance(s, Scenario):
-            raise ValueError(f"scenarios[{i}] is not a twomass.Scenario")
-        P[i] = _params(s, _steps(s, 2001))
+    for i, (s, n_steps) in enumerate(zip(scenarios, steps)):
+        P[i] = _params(s, n_steps)
     out = np.empty((len(scenarios), K.N_METRICS))
     if len(scenarios):
         K.run_batch(P, out)
     res = {name: out[:, i].copy() for i, name in enumerate(METRIC_NAMES)}
     res["stable"] = res["stable"] > 0.5
     return res
+
+
+def _take_batch(scenarios) -> list:
+    """The scenarios as a list, or a ValueError beyond MAX_BATCH_RUNS (never reads more)."""
+    def refuse(count):
+        raise ValueError(f"simulate_batch takes at most MAX_BATCH_RUNS = {MAX_BATCH_RUNS} "
+                         f"scenarios, got {count}: split the batch")
+
+    if isinstance(scenarios, Sized) and len(scenarios) > MAX_BATCH_RUNS:
+        refuse(len(scenarios))
+    taken = list(itertools.islice(scenarios, MAX_BATCH_RUNS + 1))   # an iterator may be endless
+    if len(taken) > MAX_BATCH_RUNS:
+        refuse(f"more than {MAX_BATCH_RUNS}")
+    return taken
 
 
 def compute_metrics(t, omega_L, omega_M, T_M, *, ref_step: float, disturbance_step: float,
