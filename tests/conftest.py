@@ -67,8 +67,8 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 @contextlib.contextmanager
-def serve_panel(target: str, path: str, prefix: str = "twomass_app_"):
-    """``panel serve <target>`` on a free loopback port until /<path> answers 200.
+def serve_panel(target: str, path: str, prefix: str = "twomass_app_", args=()):
+    """``panel serve <target> [args]`` on a free loopback port until /<path> answers 200.
 
     Yields (base_url, log_path); stops the server (process group) afterwards.
     """
@@ -76,7 +76,7 @@ def serve_panel(target: str, path: str, prefix: str = "twomass_app_"):
     base = f"http://127.0.0.1:{port}"
     log_path = Path(tempfile.mkdtemp(prefix=prefix)) / "panel_serve.log"
     cmd = [sys.executable, "-m", "panel", "serve", str(target), "--address", "127.0.0.1",
-           "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}"]
+           "--port", str(port), f"--allow-websocket-origin=127.0.0.1:{port}", *args]
     with open(log_path, "wb") as log:
         proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)

@@ -170,7 +170,17 @@ BAD_CASES = [
     ("<script>alert(1)</script>=1&err_JL=0.3", ["unknown key"], dict(err_JL=0.3)),
     ("anti_windup=maybe&err_JL=0.3", ["anti_windup"], dict(anti_windup=False, err_JL=0.3)),
     ("slow_r=abc&err_JL=0.3", ["slow_r"], dict(slow_r=None, err_JL=0.3)),
-    ("torque_limit=2e6&err_JL=0.3", ["torque_limit"], dict(torque_limit=1.2, err_JL=0.3)),
+    # the page's bounds are Scenario's (1e-6 .. 1e6, or off): clamped like every other field
+    ("torque_limit=2e6&err_JL=0.3", ["torque_limit", "1e+06"], dict(torque_limit=1e6, err_JL=0.3)),
+    # only ASCII number forms (Python's float() takes Arabic-Indic digits and underscores)
+    ("inertia_ratio=\u0661\u0662&err_JL=0.3", ["inertia_ratio", "not a number"],
+     dict(inertia_ratio=1.0, err_JL=0.3)),
+    ("t_end=1_000&err_JL=0.3", ["t_end", "not a number"], dict(t_end=50.0, err_JL=0.3)),
+    ("backlash=\uff10.02&err_JL=0.3", ["backlash"], dict(backlash=0.01, err_JL=0.3)),
+    # over-long values: refused before any conversion (int() refuses > 4,300 digits)
+    ("K_s=" + "1" * 5000 + "&err_JL=0.3", ["K_s", "5000 characters"], dict(err_JL=0.3)),
+    ("x=" + "1" * 5000 + "&err_JL=0.3", ["unknown key"], dict(err_JL=0.3)),
+    ("view=" + "b" * 300 + "&err_JL=0.3", ["view", "300 characters"], dict(view="both", err_JL=0.3)),
     ("inertia_ratio=abc&err_JL=0.3&foo=1", ["inertia_ratio", "foo"], dict(err_JL=0.3)),
 ]
 
@@ -506,3 +516,36 @@ def test_coefficient_diagram_sources(dash_mod):
         gr = np.asarray(f.cdm["g_real"].data["g"])
         inv = np.concatenate(([0.0], 1 / gr, [0.0]))
         np.testing.assert_allclose(gs, inv[2:] + inv[:-2], rtol=1e-12)
+
+
+def test_many_unknown_keys_give_one_short_notice(dash_mod):
+    # 1,000 unknown keys were 1,000 notices (28,000 characters) and 1,000 log lines
+    query = "&".join(f"k{i}=1" for i in range(1000)) + "&err_JL=0.3"
+    dash = dash_mod.Dashboard()
+    notices = dash.load_query(query)
+    assert len(notices) == 1
+    assert "'k0'" in notices[0] and "'k4'" in notices[0] and "'k5'" not in notices[0]
+    assert "and 995 more" in notices[0] and len(notices[0]) < 200
+    assert dash.state.err_JL == 0.3
+
+
+def test_a_link_too_heavy_for_the_page_gets_a_shorter_t_end(dash_mod):
+    # t_end = 1000 s with K_s = 79710: the real plant's fastest mode (default inertia, errors)
+    # needs 2,000,000 steps per run at 1/4 rad per step; the page takes at most MAX_RUN_STEPS.
+    from twomass_app.state import MAX_RUN_STEPS
+
+    dash = dash_mod.Dashboard()
+    notices = dash.load_query("t_end=1000&K_s=79710")
+    s = dash.state.scenario("fast")
+    real = s.real_plant()
+    # omega_r^2 = K_s (1/J_M + 1/J_L) of the real plant (eq. 4), independently of twomass
+    w_r = math.sqrt(real.K_s * (1 / real.J_M + 1 / real.J_L))
+    steps = 2000 * math.ceil((s.t_end / 2000) * w_r / 0.25)
+    assert dash.state.K_s == 79710
+    assert steps <= MAX_RUN_STEPS
+    # and not shortened more than needed: 10 % longer would not fit
+    assert 2000 * math.ceil((1.1 * s.t_end / 2000) * w_r / 0.25) > MAX_RUN_STEPS
+    assert s.disturbance_time <= s.t_end
+    text = " ".join(notices)
+    assert "t_end" in text and f"{MAX_RUN_STEPS:,}" in text and "2,000,000" in text
+    assert dash.error == ""

@@ -110,10 +110,23 @@ def _s_poles(loop):
     return loop.poles_s if hasattr(loop, "poles_s") else loop.poles
 
 
+def scenarios(state) -> dict:
+    """The scenarios of a state the dashboard computes: observer ("fast", "slow", "pi") -> Scenario.
+
+    Built where the state is read (the event loop), so that the computation, which may run on
+    another thread, works on values that cannot change under it (frozen Scenarios).
+    """
+    return {o: state.scenario(o) for o in OBSERVERS + ("pi",)}
+
+
 def compute(state) -> Results:
     """All dashboard data for a DashboardState (raises ValueError for invalid combinations)."""
+    return compute_scenarios(scenarios(state))
+
+
+def compute_scenarios(scen: dict) -> Results:
+    """All dashboard data for the scenarios of :func:`scenarios` (no UI, any thread)."""
     res = Results()
-    scen = {o: state.scenario(o) for o in OBSERVERS + ("pi",)}
     base = scen["fast"]
     w = _frequency_grid(base)
     real = base.real_plant()
@@ -180,7 +193,11 @@ def variants(state) -> dict:
 
     Returns columns for a table: ``variant``, then ``<observer>_<metric>`` as text.
     """
-    base = {o: state.scenario(o) for o in ("fast", "slow", "pi")}
+    return variants_of(scenarios(state))
+
+
+def variants_of(base: dict) -> dict:
+    """:func:`variants` for the scenarios of :func:`scenarios` (no UI, any thread)."""
     rows, scenarios = [], []
     for label, changes in VARIANTS:
         try:

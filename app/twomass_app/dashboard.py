@@ -13,6 +13,7 @@ import html
 import logging
 import math
 import re
+from functools import partial
 
 import panel as pn
 from bokeh.models import ColumnDataSource, CustomJS
@@ -21,12 +22,13 @@ import twomass as tm
 
 from . import exports, theory
 from .compat import refuse_unknown_choices
-from .compute import OBSERVERS, VARIANT_METRICS, compute, variants
+from .compute import OBSERVERS, VARIANT_METRICS, compute_scenarios, scenarios, variants_of
 from .controls import Controls, same
+from .jobs import Latest
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .robustness_view import RobustnessView
-from .state import (FIELDS, DashboardState, check_value, parse_query, repair, to_query,
-                    value_text)
+from .state import (FIELDS, DashboardState, check_value, fit_work, parse_query, repair,
+                    run_steps, to_query, value_text)
 from .tables import gains_html, gains_rows, table_pane, variants_html
 
 log = logging.getLogger("twomass.app")
@@ -44,6 +46,9 @@ PRESETS = {
 MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
 SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
 _DEFAULTS = {k: getattr(tm.Scenario(), k) for k in FIELDS}
+#: Integration steps per simulation up to which a Compare update runs at once on the event loop
+#: (the three runs then take a few ms); heavier ones run on a worker thread (:mod:`.jobs`).
+LIGHT_STEPS = 20_000
 
 _COPY_JS = """
 const url = window.location.href;
@@ -136,7 +141,13 @@ class Dashboard(pn.viewable.Viewer):
         self._pending = {o: set() for o in OBSERVERS}   # groups not yet sent (hidden tabs)
         self._robustness = None
         self.variants_table = table_pane(name="variants_table")
-        self._variants_dirty = True
+        self.busy = pn.pane.HTML("<span class='tm-busy' role='status'>Computing…</span>",
+                                 visible=False, margin=(12, 10))
+        doc = pn.state.curdoc
+        self.jobs = Latest(doc if doc is not None and doc.session_context else None)
+        if self.jobs.doc is not None:
+            pn.state.on_session_destroyed(lambda session_context: self.close())
+        self._computed = self._variants_for = None     # the fields of what is shown
         # the other top-level tabs are built when first opened (a small first document)
         self.tab_box = {name: pn.Column(sizing_mode="stretch_width") for name in MAIN_TABS[1:]}
         self.theory_box = self.tab_box["Theory"]
@@ -221,6 +232,11 @@ class Dashboard(pn.viewable.Viewer):
         notices = list(notices) + [
             f"{source}: {k}={value_text(given[k])} refused: {why}; kept {value_text(current[k])}"
             for k, why in refused]
+        try:
+            repaired, reduced = fit_work(repaired)
+        except ValueError as exc:
+            repaired, reduced = current, [f"refused ({exc}); nothing changed"]
+        notices += [f"{source}: {n}" for n in reduced]
         changed = {k: v for k, v in repaired.items() if not same(v, current[k])}
         if "view" in values and values["view"] != self.state.view:
             changed["view"] = values["view"]
@@ -311,10 +327,14 @@ class Dashboard(pn.viewable.Viewer):
                              "be loaded again here; bad values are reported like in a link, "
                              "and a file that cannot be read changes nothing."),
             exports.export_buttons(lambda: self.state,
-                                   lambda: None if self.error else self._results),
+                                   self._results_of_state),
             pn.Row(pn.pane.Markdown("**Load parameters (JSON):**"),
                    exports.import_widget(self.import_values)),
             sizing_mode="stretch_width")
+
+    def _results_of_state(self):
+        """The Results of the current state, or None (not computed yet, or no valid result)."""
+        return None if self.error or self._computed != self._fields() else self._results
 
     def import_values(self, values: dict, notices: list, filename: str | None = None):
         """Apply a parameter file (``exports.params_from_json``): notices name the file."""
@@ -333,7 +353,7 @@ class Dashboard(pn.viewable.Viewer):
         if not box.objects:
             box.objects = [self._tab_builders[name]()]
         if name == "Variants":
-            self._refresh_variants()
+            self._compute()
 
     @property
     def _tab_builders(self):
@@ -347,14 +367,6 @@ class Dashboard(pn.viewable.Viewer):
             self._robustness = RobustnessView(self.state, self._load_cell, self.refuse)
         return self._robustness
 
-    def _refresh_variants(self):
-        if self._variants_dirty and not self.error:
-            try:
-                self.variants_table.object = variants_html(variants(self.state), VARIANT_METRICS)
-            except ValueError as exc:
-                self._show([f"Variants: {exc}"])
-            self._variants_dirty = False
-
     def _load_cell(self, changes):
         """A clicked robustness-map cell: load it and show it in the Compare tab."""
         if self.request(changes, "Robustness-map cell"):
@@ -363,7 +375,7 @@ class Dashboard(pn.viewable.Viewer):
     def __panel__(self):
         header = pn.Row(pn.pane.Markdown("## twomass — fast vs slow disturbance observer",
                                          margin=(0, 10)),
-                        self.controls.items["view"], self.preset, self.copy,
+                        self.controls.items["view"], self.preset, self.copy, self.busy,
                         sizing_mode="stretch_width")
         body = pn.Row(self.controls, self.main_tabs, sizing_mode="stretch_width")
         return pn.Column(header, self.notice, body, sizing_mode="stretch_width")
@@ -393,13 +405,72 @@ class Dashboard(pn.viewable.Viewer):
         return {"slow_r": s.design("slow").r, "fast_H": s.design("fast").H}
 
     def update(self):
-        """Recompute everything for the current state and show it in one message."""
+        """Show the current state: controls, preset and map marker now, its data once computed."""
         with pn.io.hold():
             self._show_columns()
-            try:
-                res = compute(self.state)
-            except ValueError as exc:   # invalid combination: keep the last data, say why
-                self.error = str(exc)
+            self.controls.show(self._in_use())
+            self._show_preset()
+            if self._robustness is not None:
+                self._robustness.follow_state()
+            self._publish_url()
+        self._compute()
+
+    def _fields(self) -> dict:
+        return {k: getattr(self.state, k) for k in FIELDS}
+
+    def _compute(self):
+        """Compute what the page lacks for the current state: its Compare data, and the
+        Variants table when that tab is open (:mod:`.jobs`: off the event loop in a server
+        session, one computation at a time per page; light Compare updates run at once)."""
+        key = self._fields()
+        want_compare = key != self._computed
+        want_variants = self._variants_open() and key != self._variants_for
+        if not (want_compare or want_variants):
+            return
+        try:
+            scen = scenarios(self.state)
+        except ValueError as exc:      # a state that no path into it lets through
+            self._show_results(key, exc)
+            return
+        if want_compare and not want_variants and run_steps(key) <= LIGHT_STEPS:
+            self._show_results(key, _attempt(compute_scenarios, scen))
+            return
+
+        def work():
+            return {"compare": _attempt(compute_scenarios, scen) if want_compare else None,
+                    "variants": _attempt(variants_of, scen) if want_variants else None}
+
+        self.jobs.submit(work, partial(self._computed_now, key))
+        self._show_busy()
+
+    def _computed_now(self, key, out, error):
+        """A computation's result, on the event loop: shown if it is still the current state."""
+        self._show_busy()
+        if error is not None:       # a defect, not an input: log it, say so, keep the data
+            log.error("computation failed", exc_info=error)
+            self._show([f"The computation failed ({type(error).__name__}); the page shows "
+                        "the last result. Please report this with the link."])
+            return
+        if key != self._fields():    # the state moved on meanwhile: compute that one
+            self._compute()
+            return
+        with pn.io.hold():
+            if out["compare"] is not None:
+                self._show_results(key, out["compare"])
+            if out["variants"] is not None:
+                self._show_variants(key, out["variants"])
+
+    def _show_busy(self):
+        busy = self.jobs.busy
+        if self.busy.visible != busy:
+            self.busy.visible = busy
+
+    def _show_results(self, key, res):
+        """Show a Compare result (Results) or the reason there is none (ValueError)."""
+        self._computed = key
+        with pn.io.hold():
+            if isinstance(res, ValueError):   # invalid combination: keep the last data, say why
+                self.error = str(res)
             else:
                 self.error = ""
                 self._has_data = True
@@ -412,14 +483,24 @@ class Dashboard(pn.viewable.Viewer):
                     self.gains[o].object = gains_html(o, gains_rows(
                         res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o],
                         res.notes[o]))
-            self.controls.show(self._in_use())
-            self._show_preset()
-            if self._robustness is not None:
-                self._robustness.follow_state()
-            self._variants_dirty = True
-            self._refresh_main_tab()
-            self._publish_url()
             self._render_notice()
+
+    def _show_variants(self, key, table):
+        self._variants_for = key
+        if isinstance(table, ValueError):
+            self.variants_table.object = (f"<p>Cannot compute the variants: "
+                                          f"{html.escape(str(table))}</p>")
+        else:
+            self.variants_table.object = variants_html(table, VARIANT_METRICS)
+
+    def _variants_open(self) -> bool:
+        return MAIN_TABS[self.main_tabs.active] == "Variants"
+
+    def close(self):
+        """The page has closed: drop its waiting computations and its map."""
+        self.jobs.close()
+        if self._robustness is not None:
+            self._robustness.close()
 
     def page_loaded(self):
         """Call once the browser has the document (pn.state.onload): the URL gets the full query."""
@@ -448,6 +529,14 @@ class Dashboard(pn.viewable.Viewer):
                               + "".join(f"<p>{html.escape(p)}</p>" for p in parts) + "</div>"
                               if parts else "")
         self.notice.visible = bool(parts)
+
+
+def _attempt(fn, *args):
+    """``fn(*args)``, or the ValueError it raised (an input the computation refuses)."""
+    try:
+        return fn(*args)
+    except ValueError as exc:
+        return exc
 
 
 def _with_legend(fig):

@@ -5,7 +5,6 @@ server's event loop, with a progress bar); clicking a cell loads that scenario.
 """
 from __future__ import annotations
 
-import asyncio
 import html
 import math
 from functools import partial
@@ -20,6 +19,7 @@ import twomass as tm
 
 from .compat import refuse_unknown_choices
 from .controls import same
+from .jobs import MAPS, Busy, MapJob
 from .state import value_text
 
 OBSERVERS = ("fast", "slow")
@@ -32,6 +32,59 @@ METRICS = {"overshoot": ("ω_L overshoot", (0.0, 1.0)), "dip": ("load-step dip o
 LOG_LO, LOG_HI = math.log10(0.05), math.log10(20.0)
 CELLS = (10, 20, 30, 50)
 BEYOND = 1e300     # stands for inf in the image (drawn in the mapper's high colour)
+#: Most integration steps one click may ask for (both observers, every cell): ~10x the default
+#: 30 x 30 map, 10-20 s on two cores. Heavier settings get fewer cells per axis.
+MAX_MAP_STEPS = 20_000_000
+
+
+def map_steps(base: tm.Scenario, axis: str, n: int) -> int:
+    """Integration steps of an n x n map of both observers (the cells' own step counts).
+
+    ~40 µs a cell: run it where the map runs, not on the event loop.
+    """
+    ratios = np.geomspace(*tm.robustness.RATIO_RANGE, n)
+    errors = np.linspace(*tm.robustness.ERROR_RANGE, n)
+    total = 0
+    for r in ratios:
+        try:
+            column = base.replace(inertia_ratio=float(r))
+        except ValueError:           # no design at this ratio: the map skips the column
+            continue
+        for e in errors:
+            try:
+                cell = column.replace(**{axis: float(e)})
+            except ValueError:
+                continue
+            total += tm.simulation_steps(cell, n_points=tm.robustness.MAP_N_POINTS)
+    return total * len(OBSERVERS)
+
+
+def map_cells(base: tm.Scenario, axis: str, n: int) -> tuple[int, str]:
+    """Cells per axis that fit :data:`MAX_MAP_STEPS` (at most ``n``) and what was reduced.
+
+    Raises
+    ------
+    ValueError
+        When even the fewest cells per axis need more (the notice says what to shorten).
+    """
+    asked = None
+    for m in sorted((c for c in CELLS if c <= n), reverse=True):
+        steps = map_steps(base, axis, m)
+        asked = steps if asked is None else asked
+        if steps <= MAX_MAP_STEPS:
+            return m, ("" if m == n else
+                       f"{m} cells per axis instead of {n}: {n} × {n} would need "
+                       f"{asked:.2g} integration steps; a map may take {MAX_MAP_STEPS:.2g}")
+    raise ValueError(f"even {min(CELLS)} × {min(CELLS)} cells need {steps:.2g} integration "
+                     f"steps, more than the {MAX_MAP_STEPS:.2g} a map may take: shorten the "
+                     "simulated time t_end")
+
+
+def plan_and_map(base: tm.Scenario, axis: str, n: int, progress=None):
+    """The map of at most n x n cells that fits the budget, and what was reduced ("" if not)."""
+    m, note = map_cells(base, axis, n)
+    return tm.robustness_map(base, error_axis=axis, n_ratio=m, n_error=m, observers=OBSERVERS,
+                             progress=progress), note
 
 
 def map_image(m: tm.RobustnessMap, observer: str, metric: str) -> np.ndarray:
@@ -83,6 +136,7 @@ class RobustnessView(pn.viewable.Viewer):
             refuse_unknown_choices(w, lambda raw, w=w: self.refuse(
                 w.label, f"{str(raw)[:40]!r} is not one of the choices; kept {w.value}"))
         self.button.on_click(self._run)
+        self._job: MapJob | None = None
         self.metric.param.watch(lambda e: self._draw(), "value")
         self.axis.param.watch(lambda e: self.follow_state(), "value")
         self.n.param.watch(lambda e: self.follow_state(), "value")
@@ -147,29 +201,62 @@ class RobustnessView(pn.viewable.Viewer):
         self._draw()
         return self.map
 
-    async def _run(self, event=None):
-        doc = pn.state.curdoc
-        self.button.disabled = True
-        self.progress.value, self.progress.visible = 0, True
-        self._say("Computing…")
-
-        def progress(f):   # from the worker thread: hand the value to the event loop
-            doc.add_next_tick_callback(partial(setattr, self.progress, "value", int(100 * f)))
-
+    def _run(self, event=None):
+        """The button: queue a map for the current settings (one per page, see :mod:`.jobs`)."""
+        if self._job is not None:
+            self.refuse("Compute maps", "a map for this page is already being computed or "
+                        "waiting; it is shown when it is done")
+            return
         try:
             base = self.state.scenario("fast")
             n = self._cells()
-            loop = asyncio.get_running_loop()
-            self.map = await loop.run_in_executor(None, partial(
-                tm.robustness_map, base, error_axis=self.axis.value, n_ratio=n, n_error=n,
-                observers=OBSERVERS, progress=progress if doc is not None else None))
-            self._base = base
-            self._draw()
         except ValueError as exc:
             self._say(f"Cannot compute the maps: {exc}")
-        finally:
-            self.button.disabled = False
-            self.progress.visible = False
+            return
+        doc = pn.state.curdoc
+        job = MapJob(doc if doc is not None and doc.session_context else None,
+                     partial(plan_and_map, base, self.axis.value, n),
+                     self._place, self._progress, partial(self._done, base))
+        try:
+            MAPS.submit(job)
+        except Busy as exc:
+            self._say(f"The server is busy ({exc}); please press “Compute maps” again in a "
+                      "minute.")
+            return
+        self._job = job
+        self.button.disabled = True
+        self.progress.value, self.progress.visible = 0, True
+
+    def _place(self, n):
+        if n == 0:
+            self._say("Computing…")
+        else:
+            self._say(f"Waiting for the server: {n} map{'s' if n > 1 else ''} before this one.")
+
+    def _progress(self, fraction):
+        self.progress.value = int(100 * fraction)
+
+    def _done(self, base, result, error):
+        self._job = None
+        self.button.disabled = False
+        self.progress.visible = False
+        if isinstance(error, ValueError):
+            self._say(f"Cannot compute the maps: {error}")
+            return
+        if error is not None:         # a defect (logged with its traceback), not an input
+            self._say(f"The map computation failed ({type(error).__name__}); please report "
+                      "this with the link.")
+            return
+        (self.map, reduced), self._base = result, base
+        self._draw()
+        if reduced:
+            self._say(self.status_text() + f" ({reduced}.)")
+
+    def close(self):
+        """The page has closed: its map leaves the queue (or stops after its current chunk)."""
+        if self._job is not None:
+            MAPS.cancel(self._job)
+            self._job = None
 
     # -- drawing ---------------------------------------------------------
     def _draw(self):
@@ -198,10 +285,15 @@ class RobustnessView(pn.viewable.Viewer):
                 ie, jr = np.nonzero(bad)
                 self.unstable[o].data = {"x": lr[jr].tolist(), "y": m.error[ie].tolist()}
                 self.figs[o].title.text = f"{o} observer: {label}"
-            self._say(f"{n_e} × {n_r} cells per observer, error axis {AXES[m.error_axis]}; "
-                      "black: never settles or no design; red ×: not stable. Click a cell to "
-                      "load it.")
+            self._say(self.status_text())
             self.follow_state()
+
+    def status_text(self) -> str:
+        """What the map on screen shows."""
+        m = self.map
+        return (f"{len(m.error)} × {len(m.inertia_ratio)} cells per observer, error axis "
+                f"{AXES[m.error_axis]}; black: never settles or no design; red ×: not stable. "
+                "Click a cell to load it.")
 
     def differences(self) -> list[str]:
         """How the current settings differ from those the map was computed for (empty: current).

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import re
 from urllib.parse import parse_qs, urlencode
 
 import param
@@ -23,6 +24,19 @@ _DEFAULT = tm.Scenario()
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
 QUERY_KEYS = FIELDS + ("view",)
 MAX_NOTICE_VALUE = 40
+#: Longest number text a link may hold (a float needs at most ~25 characters).
+MAX_NUMBER_TEXT = 40
+#: Longest query value read from a link; beyond: a notice.
+MAX_QUERY_VALUE = 200
+#: Notices listed one by one for a link's unknown keys; the rest are counted.
+MAX_UNKNOWN_LISTED = 5
+#: A number as a link writes it: ASCII digits, one point, an exponent (no '_', no other digits).
+_NUMBER = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|inf|infinity|nan)",
+                     re.ASCII | re.IGNORECASE)
+#: Most integration steps one simulation of the dashboard may take (it runs three per update
+#: and 24 in the Variants tab): ~0.1 s each here. Longer runs are for the API and the CLI
+#: (up to twomass.simulate.MAX_STEPS); a state that needs more has its t_end shortened.
+MAX_RUN_STEPS = 100_000
 #: The text fields and their choices (the view and the Scenario's).
 _CHOICES = {"view": VIEWS, **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
@@ -133,13 +147,14 @@ def _parse_value(state_cls, name, text):
         return NONE, None
     if name == "fast_H" and t.lower() in ("cdm", "", "none", "default"):
         return NONE, None         # H from the indices
-    try:
-        v = float(t)
-    except ValueError:
-        return None, f"{name}={_shown(text)} is not a number"
+    if len(t) > MAX_NUMBER_TEXT:
+        return None, f"{name}: a value of {len(t)} characters is too long for a number"
+    if not _NUMBER.fullmatch(t):
+        return None, f"{name}={_shown(text)} is not a number (plain digits, e.g. 0.25 or 1e3)"
+    v = float(t)
     if not math.isfinite(v):
         return None, f"{name}={_shown(text)} is not finite"
-    lo, hi = p.bounds
+    lo, hi = BOUNDS[name]
     if v < lo or v > hi:
         c = min(max(v, lo), hi)
         return c, f"{name}={_shown(text)} is outside [{lo:g}, {hi:g}]; using {c:g}"
@@ -221,6 +236,71 @@ def repair(values: dict, fallback: dict) -> tuple[dict, list[tuple[str, str]]]:
             values[changed[0]] = fallback[changed[0]]
 
 
+def _round_down(x: float) -> float:
+    """x rounded down to two significant digits (x > 0)."""
+    e = 10.0 ** (math.floor(math.log10(x)) - 1)
+    return float(f"{math.floor(x / e) * e:.2g}")
+
+
+def run_steps(values: dict) -> int:
+    """Integration steps of one dashboard simulation of these field values.
+
+    The same for every observer (the step depends on the real plant and t_end only).
+    """
+    return tm.simulation_steps(tm.Scenario(**{k: values[k] for k in FIELDS}))
+
+
+def fit_work(values: dict) -> tuple[dict, list[str]]:
+    """Shorten t_end until one simulation takes at most :data:`MAX_RUN_STEPS` steps.
+
+    Parameters
+    ----------
+    values : dict
+        Every field of :data:`FIELDS`, a valid Scenario (:func:`repair`).
+
+    Returns
+    -------
+    values, notices : dict, list of str
+        The values (t_end, and the load-step time and sample time where they no longer fit
+        inside it, reduced) and what was reduced; ``values`` unchanged when within the budget.
+
+    Raises
+    ------
+    ValueError
+        When even the shortest t_end needs more steps (a plant too stiff for the dashboard).
+    """
+    steps = run_steps(values)
+    if steps <= MAX_RUN_STEPS:
+        return values, []
+    t_end = values["t_end"]
+    t = _round_down(t_end * MAX_RUN_STEPS / steps)        # steps grow ~linearly with t_end
+    out = dict(values)
+    lo = BOUNDS["t_end"][0]
+    while True:
+        t = max(t, lo)
+        out["t_end"] = t
+        if values["disturbance_time"] > t:
+            out["disturbance_time"] = _round_down(t / 2)
+        if values["sample_time"] > t:
+            out["sample_time"] = t
+        fits = run_steps(out) <= MAX_RUN_STEPS
+        if fits or t == lo:
+            break
+        t = _round_down(0.97 * t)
+    if not fits:
+        raise ValueError(f"this plant needs {run_steps(out):,} integration steps per simulation "
+                         f"even for t_end = {lo:g} s; the dashboard takes at most "
+                         f"{MAX_RUN_STEPS:,}")
+    notes = [f"t_end = {value_text(t_end)} s needs {steps:,} integration steps per simulation "
+             f"for this plant; the dashboard takes at most {MAX_RUN_STEPS:,} to stay "
+             f"interactive, so t_end is {value_text(t)} s (the twomass API and CLI run longer)"]
+    for k in ("disturbance_time", "sample_time"):
+        if not math.isclose(out[k], values[k]):
+            notes.append(f"{k} {value_text(values[k])} does not fit in t_end = "
+                         f"{value_text(t)} s; using {value_text(out[k])}")
+    return out, notes
+
+
 def parse_query(query) -> tuple[dict, list[str]]:
     """Values from a URL query, field by field, and notices for what was not used as given.
 
@@ -241,17 +321,26 @@ def parse_query(query) -> tuple[dict, list[str]]:
         items = {(k.decode() if isinstance(k, bytes) else k):
                  [v.decode(errors="replace") if isinstance(v, bytes) else v for v in vs]
                  for k, vs in query.items()}
-    values, notices = {}, []
+    values, notices, unknown = {}, [], []
     for key, texts in items.items():
         if key not in QUERY_KEYS:
-            notices.append(f"unknown key {_shown(key)} ignored")
+            unknown.append(key)
             continue
         if len(texts) != 1:
             notices.append(f"{key} given {len(texts)} times; using the default")
+            continue
+        if len(texts[0]) > MAX_QUERY_VALUE:
+            notices.append(f"{key}: a value of {len(texts[0])} characters is too long; "
+                           "using the default")
             continue
         value, note = _parse_value(DashboardState, key, texts[0])
         if note:
             notices.append(note + ("" if value is not None else "; using the default"))
         if value is not None:
             values[key] = None if value is NONE else value
+    if unknown:
+        listed = ", ".join(_shown(k) for k in unknown[:MAX_UNKNOWN_LISTED])
+        more = len(unknown) - MAX_UNKNOWN_LISTED
+        notices.append(f"unknown key{'s' if len(unknown) > 1 else ''} {listed}"
+                       + (f" and {more} more" if more > 0 else "") + " ignored")
     return values, notices

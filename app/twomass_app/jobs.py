@@ -1,0 +1,257 @@
+"""Heavy work off the server's event loop: one update at a time per page, maps queued per process.
+
+One Tornado event loop serves every page of a process: a computation run on it stops every
+other page until it ends. So in a server session:
+
+- :class:`Latest` runs a page's updates (the Compare data, the Variants batch) on a small
+  shared thread pool, one at a time per page; a request made while one runs waits, and a newer
+  request replaces it (only the newest state is computed). The result is handed back to the
+  page's event loop (``Document.add_next_tick_callback``), where the views show it.
+- :data:`MAPS` (:class:`MapQueue`) runs robustness maps, which take seconds: at most
+  :data:`MAX_RUNNING_MAPS` at a time per process (each already uses every core through numba),
+  at most :data:`MAX_WAITING_MAPS` waiting (first come, first served; each page is told its
+  place), and a map whose page has closed is dropped from the queue or stopped after its
+  current chunk.
+
+The kernels release the GIL (numba ``nogil``), so the event loop keeps answering while they
+run. Without a document (tests, scripts, a notebook) everything runs at once, in the caller.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
+
+log = logging.getLogger("twomass.app")
+
+#: Threads computing page updates, shared by every page of the process (one update per page).
+UPDATE_THREADS = 2
+#: Robustness maps computed at once per process (each one uses all cores).
+MAX_RUNNING_MAPS = 1
+#: Maps that may wait for their turn per process; beyond that a click is refused.
+MAX_WAITING_MAPS = 6
+
+_UPDATES = ThreadPoolExecutor(UPDATE_THREADS, thread_name_prefix="twomass-update")
+_MAP_THREADS = ThreadPoolExecutor(MAX_RUNNING_MAPS, thread_name_prefix="twomass-map")
+
+
+def _on_loop(doc, fn, *args) -> None:
+    """Call ``fn(*args)`` on the document's event loop (from any thread); a closed page: drop."""
+    try:
+        doc.add_next_tick_callback(lambda: fn(*args))
+    except Exception:  # noqa: BLE001 - the session is gone (destroyed documents refuse)
+        log.debug("page closed before its result arrived")
+
+
+class Latest:
+    """Run a page's computations one at a time off the event loop; only the newest waits.
+
+    Parameters
+    ----------
+    doc : bokeh.document.Document or None
+        The page. ``None``: :meth:`submit` runs the work at once in the caller.
+    """
+
+    def __init__(self, doc=None):
+        self.doc = doc
+        self._busy = False
+        self._next: tuple | None = None
+        self._closed = False
+
+    @property
+    def busy(self) -> bool:
+        """A computation of this page is running (its result not yet shown)."""
+        return self._busy
+
+    def submit(self, work: Callable[[], object], done: Callable[[object, BaseException | None], None]) -> None:
+        """Compute ``work()`` and call ``done(result, error)`` on the page's event loop.
+
+        Called on the event loop. If a computation of this page is running, this one waits for
+        it and replaces any other that was waiting (whose ``done`` is never called).
+        """
+        if self.doc is None:
+            try:
+                result = work()
+            except Exception as exc:  # noqa: BLE001 - handed to done, as in a server session
+                done(None, exc)
+            else:
+                done(result, None)
+            return
+        if self._closed:
+            return
+        if self._busy:
+            self._next = (work, done)
+            return
+        self._start(work, done)
+
+    def close(self) -> None:
+        """The page has closed: drop what waits (a running computation ends unseen)."""
+        self._closed, self._next = True, None
+
+    def _start(self, work, done) -> None:
+        self._busy = True
+        future = _UPDATES.submit(work)
+        future.add_done_callback(lambda f: _on_loop(self.doc, self._finish, f, done))
+
+    def _finish(self, future, done) -> None:
+        self._busy = False
+        if self._closed:
+            return
+        waiting, self._next = self._next, None
+        if waiting is not None:           # the state moved on: compute the newest one instead
+            self._start(*waiting)
+            return
+        error = future.exception()
+        done(None if error else future.result(), error)
+
+
+class Busy(RuntimeError):
+    """The process's map queue is full."""
+
+
+class Cancelled(Exception):
+    """A map stopped because its page closed (raised from its progress callback)."""
+
+
+class MapJob:
+    """One page's map: ``work(progress)`` with what the page is told, each on its event loop.
+
+    Parameters
+    ----------
+    doc : bokeh.document.Document or None
+    work : callable
+        ``work(progress=...) -> result``; ``progress(fraction)`` is called between chunks.
+    place : callable
+        ``place(n)``: n maps run or wait before this one (0: computing now).
+    progress : callable
+        ``progress(fraction)``.
+    done : callable
+        ``done(result, error)``; ``error`` is an exception or None.
+    """
+
+    def __init__(self, doc, work, place, progress, done):
+        self.doc, self.work = doc, work
+        self._place, self._progress, self._done = place, progress, done
+        self.cancelled = False
+
+    def tell(self, fn, *args) -> None:
+        if self.cancelled:
+            return
+        if self.doc is None:
+            fn(*args)
+        else:
+            _on_loop(self.doc, fn, *args)
+
+    def progress(self, fraction: float) -> None:
+        """From the worker thread, between chunks: report, or stop if the page has closed."""
+        if self.cancelled:
+            raise Cancelled()
+        self.tell(self._progress, fraction)
+
+    def run(self) -> None:
+        try:
+            result = self.work(progress=self.progress)
+        except Cancelled:
+            log.info("map stopped: its page closed")
+            return
+        except Exception as exc:  # noqa: BLE001 - reported to the page (a ValueError says why)
+            if not isinstance(exc, ValueError):
+                log.error("map failed", exc_info=exc)
+            self.tell(self._done, None, exc)
+            return
+        self.tell(self._done, result, None)
+
+
+class MapQueue:
+    """Robustness maps of every page of a process: a few run, a few wait, the rest are refused.
+
+    Parameters
+    ----------
+    running : int
+        Maps computed at once.
+    waiting : int
+        Maps that may wait; :meth:`submit` raises :class:`Busy` beyond that.
+    executor : concurrent.futures.Executor, optional
+        Where maps run (``running`` threads).
+    """
+
+    def __init__(self, running: int = MAX_RUNNING_MAPS, waiting: int = MAX_WAITING_MAPS,
+                 executor=None):
+        self.running_max, self.waiting_max = running, waiting
+        self._executor = executor or _MAP_THREADS
+        self._lock = threading.Lock()
+        self._running: list[MapJob] = []
+        self._waiting: list[MapJob] = []
+
+    def submit(self, job: MapJob) -> int:
+        """Queue a map; returns how many run or wait before it (0: it starts now).
+
+        Raises
+        ------
+        Busy
+            When :attr:`waiting_max` maps already wait.
+        """
+        with self._lock:
+            if len(self._running) < self.running_max:
+                self._running.append(job)
+                start = True
+            elif len(self._waiting) < self.waiting_max:
+                self._waiting.append(job)
+                start = False
+            else:
+                raise Busy(f"{len(self._running) + len(self._waiting)} maps are being computed "
+                           "or waiting on this server")
+            place = 0 if start else len(self._running) + len(self._waiting) - 1
+        if start:
+            self._start(job)
+        else:
+            job.tell(job._place, place)
+        return place
+
+    def cancel(self, job: MapJob) -> None:
+        """Drop a waiting map, or stop a running one after its current chunk."""
+        job.cancelled = True
+        with self._lock:
+            if job in self._waiting:
+                self._waiting.remove(job)
+                moved = True
+            else:
+                moved = False
+        if moved:
+            log.info("map left the queue: its page closed")
+            self._tell_places()
+
+    @property
+    def counts(self) -> tuple[int, int]:
+        """(running, waiting) maps now."""
+        with self._lock:
+            return len(self._running), len(self._waiting)
+
+    def _start(self, job: MapJob) -> None:
+        job.tell(job._place, 0)
+        self._executor.submit(self._run, job)
+
+    def _run(self, job: MapJob) -> None:
+        try:
+            job.run()
+        finally:
+            with self._lock:
+                self._running.remove(job)
+                nxt = self._waiting.pop(0) if self._waiting else None
+                if nxt is not None:
+                    self._running.append(nxt)
+            if nxt is not None:
+                self._start(nxt)
+            self._tell_places()
+
+    def _tell_places(self) -> None:
+        with self._lock:
+            ahead = len(self._running)
+            places = [(job, ahead + k) for k, job in enumerate(self._waiting)]
+        for job, n in places:
+            job.tell(job._place, n)
+
+
+#: The process's map queue.
+MAPS = MapQueue()
