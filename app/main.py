@@ -6,13 +6,17 @@ from bokeh.models import CustomJS
 
 from twomass_app.compat import PAINT_SHIMS_JS, quiet_refused_client_values
 from twomass_app.dashboard import Dashboard, release_memory
+from twomass_app.startup import log_threading_layer
 
 pn.extension("mathjax", notifications=False)   # the Theory tab's equations, served locally
 logging.getLogger("twomass.app").setLevel(logging.INFO)
+log_threading_layer()             # once per process: "numba threading layer: omp"
 quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback
 
 dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing
 pn.state.onload(dashboard.page_loaded)
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=PAINT_SHIMS_JS))
 pn.state.on_session_destroyed(release_memory)
-dashboard.servable(title="twomass: fast vs slow disturbance observer")
+# location=False: no panel Location, which parses the query itself and fails the whole session
+# on a value Python cannot convert (an integer of > 4,300 digits); the app reads the link itself
+dashboard.servable(title="twomass: fast vs slow disturbance observer", location=False)

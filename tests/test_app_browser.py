@@ -314,3 +314,42 @@ def test_robustness_map_computes_in_the_page_and_theory_renders(app_page, query_
     assert p.locator("mjx-container svg").count() > 20
     assert p.locator('[data-mml-node="merror"]').count() == 0
     app_page.assert_clean()
+
+
+# -- issue 12 ----------------------------------------------------------------------------
+def test_markdown_in_a_link_is_plain_text_in_the_page(app_page, query_keys, app_server):
+    """?view=[Re-login here](https://evil.example) showed a clickable link inside the app's own
+    warning; an image in Markdown made the browser fetch the attacker's URL."""
+    app_page.open("?view=%5BRe-login%20here%5D(https://evil.example)"
+                  "&backlash=!%5Bx%5D(http://127.0.0.2:9/px.png)", keys=query_keys)
+    p = app_page.page
+    alert = p.locator("[role=alert]", has_text="Re-login")
+    alert.wait_for(state="visible", timeout=TIMEOUT_MS)
+    assert "[Re-login here](https://evil.example)" in alert.inner_text()
+    assert alert.locator("a").count() == 0 and alert.locator("img").count() == 0
+    app_page.assert_clean()                # includes: no request to any other host
+
+
+def test_a_file_too_large_to_send_gets_a_notice_and_the_page_lives(app_page, query_keys,
+                                                                  tmp_path):
+    """A 16 MB file was sent in one websocket message: over Bokeh's 20 MB limit the server
+    closed the connection, the page stayed dead and said nothing."""
+    app_page.open(keys=query_keys)
+    p = app_page.page
+    p.locator(".bk-tab", has_text="Export / import").first.click()
+    big = tmp_path / "huge.json"
+    big.write_bytes(b"{" + b" " * (16 * 1024 * 1024) + b"}")
+    p.locator("input[type=file]").set_input_files(str(big))
+    alert = p.locator("[role=alert]", has_text="huge.json")
+    alert.wait_for(state="visible", timeout=TIMEOUT_MS)
+    assert "16.8 MB" in alert.inner_text() and "nothing changed" in alert.inner_text()
+    # the connection is alive: a link-free change still reaches the server and comes back
+    p.locator(".bk-tab", has_text="Compare").first.click()
+    before = app_page.column("omega_L")
+    handle = p.locator(".noUi-handle").first
+    handle.focus()
+    handle.press("ArrowRight")
+    p.wait_for_function("""(old) => { const d = Bokeh.documents[0].get_model_by_name('time_fast')
+        .data.omega_L; return d.length > 0 && d[d.length - 1] !== old; }""",
+                        arg=float(before[-1]), timeout=TIMEOUT_MS)
+    app_page.assert_clean()

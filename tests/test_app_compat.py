@@ -53,20 +53,37 @@ def test_no_private_panel_or_bokehjs_api_outside_compat(app_on_path):
             assert private not in text, (path, private)
 
 
-def test_refuse_unknown_choices_drops_a_value_panel_cannot_map(compat):
-    """Panel 1.9.4's Select/RadioButtonGroup raise in _process_property_change for such values."""
+def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(compat):
+    """Panel 1.9.4's Select/RadioButtonGroup/Tabs/Spinner raise in _process_property_change for
+    such values, and take any property a client sends (disabled, start)."""
     refused = []
     select = pn.widgets.Select(options=["a", "b"], value="a")
     with pytest.raises(ValueError):
         select._process_property_change({"value": "zzz"})     # the private API, unwrapped
-    compat.refuse_unknown_choices(select, refused.append)
+    compat.guard_client_changes(select, lambda p, v: refused.append((p, v)))
     assert select._process_property_change({"value": "zzz"}) == {}
+    assert select._process_property_change({"value": ""}) == {}
     assert select._process_property_change({"value": "b"}) == {"value": "b"}
-    radio = compat.refuse_unknown_choices(pn.widgets.RadioButtonGroup(options=["x", "y"]),
-                                          refused.append)
-    assert radio._process_property_change({"value": 7}) == {}
-    assert radio._process_property_change({"value": 1}) == {"value": "y"}
-    assert refused == ["zzz", 7]
+    radio = pn.widgets.RadioButtonGroup(options=["x", "y"])
+    assert radio._process_property_change({"active": -1}) == {"value": "y"}   # unwrapped: last
+    compat.guard_client_changes(radio, lambda p, v: refused.append((p, v)))
+    assert radio._process_property_change({"active": 7}) == {}
+    assert radio._process_property_change({"active": -1}) == {}
+    assert radio._process_property_change({"active": 1}) == {"value": "y"}
+    tabs = pn.Tabs(("a", pn.pane.HTML("a")), ("b", pn.pane.HTML("b")))
+    assert tabs._process_property_change({"active": 99}) == {"active": 99}   # raises later
+    compat.guard_client_changes(tabs, lambda p, v: refused.append((p, v)))
+    assert tabs._process_property_change({"active": 99}) == {}
+    assert tabs._process_property_change({"active": 1}) == {"active": 1}
+    slider = pn.widgets.FloatSlider(start=0, end=1, value=0.5)
+    assert slider._process_property_change({"disabled": True}) == {"disabled": True}
+    compat.guard_client_changes(slider, lambda p, v: refused.append((p, v)))
+    assert slider._process_property_change({"disabled": True}) == {}
+    assert slider._process_property_change({"start": float("nan")}) == {}
+    assert slider._process_property_change({"value": 10 ** 400}) == {}
+    assert slider._process_property_change({"value": 0.25}) == {"value": 0.25}
+    assert [p for p, _ in refused] == ["value", "value", "active", "active", "active",
+                                       "disabled", "start", "value"]
 
 
 def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
@@ -90,6 +107,12 @@ def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
 
     r = record(ValueError("failed to validate Slider(id='p1', ...).value: expected Real"))
     assert r.exc_info is None and r.levelno == logging.WARNING
-    assert r.getMessage().startswith("refused a client value: failed to validate Slider")
-    r = record(ValueError("some bug in a callback"))       # not Bokeh's validation: untouched
+    assert r.getMessage().startswith("refused a client value: ValueError: failed to validate Slider")
+    assert "ValueError" in r.getMessage()
+    from bokeh.core.serialization import UnknownReferenceError
+    r = record(UnknownReferenceError("p999"))             # a model id the document lacks
+    assert r.exc_info is None and r.getMessage().startswith("refused a client message")
+    r = record(ValueError("ButtonClick event only applies to button and menu button models"))
+    assert r.exc_info is None
+    r = record(ValueError("some bug in a callback"))       # not the client's fault: untouched
     assert r.exc_info is not None and r.levelno == logging.ERROR

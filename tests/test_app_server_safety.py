@@ -150,7 +150,7 @@ def test_a_heavy_link_is_shortened_with_a_notice_and_the_page_keeps_working(serv
     ("K_s=" + "1" * 5000, "5000 characters"),
     ("view=" + "7" * 4400, "4400 characters"),
     ("&".join(f"k{i}=1" for i in range(1200)), "and 1195 more"),   # Tornado: a bare 400
-])
+], ids=["5000-digit unknown key", "5000-digit K_s", "4400-digit view", "1200 keys"])
 def test_an_odd_link_gets_a_notice_and_a_working_page(server, query, expect):
     base, log_path = server
     start = Path(log_path).stat().st_size

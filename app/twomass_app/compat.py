@@ -7,10 +7,11 @@ private API it relies on changes, so that an upgrade shows here and nowhere else
 - :func:`skip_server_debounce` sets ``Syncable._debounce`` (Panel waits 50 ms before it
   handles a change from the browser; an update costs ~5 ms here, so the dashboard handles it
   at once: key press -> painted 134 -> 98 ms when measured);
-- :func:`refuse_unknown_choices` wraps ``Widget._process_property_change`` of a Select or a
-  radio group: a value from the browser that Panel cannot map to an option (a Select value
-  not in its options, a radio index out of range) raised inside Panel and was logged as a
-  traceback; it is now dropped, reported, and the browser gets the value in use back;
+- :func:`guard_client_changes` wraps ``Widget._process_property_change`` (and ``_rename``, to
+  send refused properties back): a value from the browser that Panel cannot map (a Select
+  value not in its options, a radio or tab index out of range, a 401-digit integer) raised
+  inside Panel and was logged as a traceback, a property no browser sends (``disabled``, a
+  slider's ``start``) was taken; both are now dropped, reported, and sent back;
 - :func:`quiet_refused_client_values` turns Bokeh's traceback for a client value that fails
   Bokeh's own property validation (a string for a slider's value) into one log line (it
   depends on the text of Bokeh's log record);
@@ -45,14 +46,50 @@ def skip_server_debounce(widget):
     return widget
 
 
-def refuse_unknown_choices(widget, on_refused: Callable[[object], None]):
-    """Drop browser values of a choice widget that match none of its options, without raising.
+#: The widget properties a browser sends for the widgets of this app; a change of any other
+#: (``disabled``, a slider's ``start``/``end``, ``options``...) comes from a tampered client.
+CLIENT_PROPERTIES = frozenset({"value", "value_throttled", "active", "filename", "mime_type"})
+#: Errors Panel raises while it maps a client value it cannot take (an index out of range, a
+#: Select value not in its options, a 401-digit integer, a file that is not base64).
+_MAPPING_ERRORS = (ValueError, IndexError, KeyError, TypeError, OverflowError)
+
+
+def _count(widget) -> int:
+    """Options of a radio group, tabs of a Tabs (what an ``active`` index may point at)."""
+    items = getattr(widget, "options", None)
+    if items is None:
+        items = getattr(widget, "objects", ())
+    return len(items)
+
+
+def _bad_change(widget, msg: dict):
+    """(property, value) of the first client change this widget cannot take, else None."""
+    for prop, value in msg.items():
+        if prop not in CLIENT_PROPERTIES:
+            return prop, value
+        if isinstance(value, int) and not isinstance(value, bool):
+            if abs(value) > 1e15:                  # no index or slider value is that big
+                return prop, value
+            if prop == "active" and not 0 <= value < _count(widget):   # -1: Python's last
+                return prop, value
+        labels = getattr(widget, "labels", None)   # a Select: the browser sends a label
+        if prop == "value" and isinstance(labels, list) and value not in labels:
+            return prop, value
+    return None
+
+
+def guard_client_changes(widget, on_refused: Callable[[str, object], None]):
+    """Refuse, without raising, a browser change this widget cannot take; send it back.
+
+    Wraps Panel's private ``Widget._process_property_change`` (or ``Tabs``'): a property no
+    browser sends (:data:`CLIENT_PROPERTIES`), a negative or huge index, a Select value that is
+    none of its labels, or a value Panel itself fails to map is dropped; ``on_refused(property,
+    raw)`` is called (for a notice) and the server sends the widget's properties in use again.
 
     Parameters
     ----------
-    widget : panel.widgets.Select or panel.widgets.RadioButtonGroup
+    widget : panel.widgets.Widget or panel.layout.Tabs
     on_refused : callable
-        Called with the raw value the browser sent (for a notice).
 
     Returns
     -------
@@ -60,36 +97,54 @@ def refuse_unknown_choices(widget, on_refused: Callable[[object], None]):
     """
     original = widget._process_property_change
 
-    def guarded(props):
-        try:
-            return original(props)
-        except (ValueError, IndexError, KeyError, TypeError):
-            raw = props.get("value", props.get("active"))
-            on_refused(raw)
-            _resend_value(widget)
-            return {}
+    def guarded(msg):
+        bad = _bad_change(widget, msg)
+        if bad is None:
+            try:
+                return original(msg)
+            except _MAPPING_ERRORS:
+                bad = next(iter(msg.items()))
+        on_refused(*bad)
+        _resend(widget, msg)
+        return {}
 
     widget._process_property_change = guarded
     return widget
 
 
-def _resend_value(widget) -> None:
-    """Send the widget's value to the browser again (after the event being handled)."""
+def _resend(widget, msg: dict) -> None:
+    """Send the widget's server-side values of the refused properties to the browser again
+    (after the event being handled)."""
     import panel as pn
 
+    to_param = {v: k for k, v in getattr(widget, "_rename", {}).items() if v}
+    names = [n for n in (to_param.get(p, p) for p in msg) if n in widget.param]
     doc = pn.state.curdoc
-    if doc is not None and doc.session_context is not None:
-        doc.add_next_tick_callback(lambda: widget.param.trigger("value"))
+    if names and doc is not None and doc.session_context is not None:
+        doc.add_next_tick_callback(lambda: widget.param.trigger(*names))
+
+
+def _client_fault(exc) -> bool:
+    """An error Bokeh raises for what a client sent (not a defect of the app)."""
+    from bokeh.core.serialization import DeserializationError
+
+    return (isinstance(exc, DeserializationError)      # incl. an unknown model id or event
+            or isinstance(exc, ValueError) and ("failed to validate" in str(exc)
+                                                or " event only applies to " in str(exc)))
 
 
 class _RefusedClientValue(logging.Filter):
-    """One line, no traceback, for a client value that Bokeh's property validation refused."""
+    """One line, no traceback, for a client message that Bokeh's protocol handler refused."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         exc = record.exc_info[1] if record.exc_info else None
-        if (isinstance(exc, ValueError) and str(record.msg).startswith("error handling message")
-                and "failed to validate" in str(exc)):
-            record.msg, record.args = "refused a client value: %s", (str(exc)[:300],)
+        if (str(record.msg).startswith("error handling message")
+                and _client_fault(exc)):
+            # the client gets an ERROR reply; a value of the wrong type, an event for a model
+            # that has none (a click on a slider), an unknown model id or event name
+            what = "value" if "failed to validate" in str(exc) else "message"
+            record.msg = "refused a client %s: %s: %s"
+            record.args = (what, type(exc).__name__, str(exc)[:300])
             record.exc_info, record.exc_text = None, None
             record.levelno, record.levelname = logging.WARNING, "WARNING"
         return True

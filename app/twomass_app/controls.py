@@ -19,7 +19,7 @@ import panel as pn
 import param
 from bokeh.models import CustomJSTickFormatter
 
-from .compat import refuse_unknown_choices, skip_server_debounce
+from .compat import guard_client_changes, skip_server_debounce
 
 #: request(changes, source) -> bool: True when every change was taken.
 Request = Callable[[dict, str], bool]
@@ -62,6 +62,15 @@ def clean(v):
     return float(f"{float(v):.12g}") if _finite(v) else v
 
 
+def refusal(prop: str, raw, why: str) -> str:
+    """The notice text for a refused client change (:func:`compat.guard_client_changes`)."""
+    if prop in ("value", "value_throttled", "active"):
+        big = isinstance(raw, int) and abs(raw) >= 1e15       # str() fails above 4,300 digits
+        text = f"a {int(raw.bit_length() * 0.30103) + 1}-digit number" if big else str(raw)[:40]
+        return f"{text!r} {why}"
+    return f"the page cannot change its {prop!r}"
+
+
 def same(a, b) -> bool:
     """Equal, or floats within the noise that :func:`clean` removes (no echo to the browser)."""
     if isinstance(a, float) and isinstance(b, float) and math.isfinite(a) and math.isfinite(b):
@@ -90,6 +99,9 @@ class Control(pn.viewable.Viewer):
 
     def _bind(self, widget, handler):
         skip_server_debounce(widget)
+        guard_client_changes(widget, lambda prop, raw: self._refused(
+            refusal(prop, raw, "is not one of the choices" if hasattr(widget, "options")
+                    else "is not a value this control takes")))
         widget.param.watch(lambda event: None if self._quiet else handler(event.new), "value")
         return widget
 
@@ -220,10 +232,10 @@ class LimitOrOff(Control):
         off = math.isinf(value)
         self.off = self._bind(pn.widgets.Checkbox(label="no torque limit", value=off),
                               self._off_changed)
+        self._parked = 1.2 if off else min(max(value, soft[0]), soft[1])   # shown while off
         self.slider = self._bind(pn.widgets.FloatSlider(
             label=self.label, start=soft[0], end=soft[1], step=step, format=value_format(decimals),
-            value=1.2 if off else min(max(value, soft[0]), soft[1]), disabled=off,
-            width=SLIDER_WIDTH), self._slider_changed)
+            value=self._parked, disabled=off, width=SLIDER_WIDTH), self._slider_changed)
 
     def _off_changed(self, off):
         if off is True:
@@ -236,6 +248,9 @@ class LimitOrOff(Control):
     def _slider_changed(self, v):
         if math.isinf(getattr(self.state, self.field)):
             self._refused(f"{v!r} refused: the slider is off while 'no torque limit' is checked")
+        elif not _finite(v):            # inf on the slider is not "off": that is the checkbox
+            self._refused(f"{str(v)[:40]!r} is not a finite number (the limit is switched off "
+                          "with 'no torque limit')")
         else:
             self._ask({self.field: clean(v)})
 
@@ -250,6 +265,9 @@ class LimitOrOff(Control):
                                         if getattr(self.slider, k) != v})
             if not off:
                 show_on_slider(self.slider, value, self.soft)
+                self._parked = value
+            elif not same(self.slider.value, self._parked):   # a value sent to the off slider
+                self.slider.value = self._parked
 
     def __panel__(self):
         return pn.Column(self.off, self.slider, margin=0)
@@ -288,8 +306,6 @@ class Choice(Control):
         else:
             widget = pn.widgets.RadioButtonGroup(options=options or list(p.objects),
                                                  value=getattr(state, name))
-            refuse_unknown_choices(widget, lambda raw: self._refused(
-                f"{str(raw)[:40]!r} is not one of the choices"))
         self.widget = self._bind(widget, lambda v: self._ask({self.field: v}))
 
     def show(self, in_use=None):

@@ -21,9 +21,9 @@ from bokeh.models import ColumnDataSource, CustomJS
 import twomass as tm
 
 from . import exports, theory
-from .compat import refuse_unknown_choices
+from .compat import guard_client_changes
 from .compute import OBSERVERS, VARIANT_METRICS, compute_scenarios, scenarios, variants_of
-from .controls import Controls, same
+from .controls import Controls, refusal, same
 from .jobs import Latest
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .robustness_view import RobustnessView
@@ -119,7 +119,11 @@ class Dashboard(pn.viewable.Viewer):
         self.figs = {o: ObserverFigures(o, ranges) for o in OBSERVERS}
         self.url_source = ColumnDataSource(name="url_state", data={"query": [""]})
         self.url_source.js_on_change("data", CustomJS(code=_URL_JS))
-        self.figs["fast"].speed.tags = [self.url_source]   # carries the source into the document
+        # what the browser reports of a file too large to send (exports.UPLOAD_GUARD_JS)
+        self.upload_report = ColumnDataSource(name="upload_refused", data={"name": [], "size": []})
+        self.upload_report.on_change("data", self._on_upload_refused)
+        # tags carry the sources into the document
+        self.figs["fast"].speed.tags = [self.url_source, self.upload_report]
         self.notice = pn.pane.HTML("", visible=False, sizing_mode="stretch_width",
                                    disable_math=True, stylesheets=[_NOTICE_CSS])
         self.gains = {o: table_pane(name=f"gains_{o}") for o in OBSERVERS}
@@ -128,8 +132,8 @@ class Dashboard(pn.viewable.Viewer):
         self.controls = Controls(self.state, self.request, self.refuse)
         self.preset = pn.widgets.Select(label="Preset", options=[CUSTOM] + list(PRESETS),
                                         value=CUSTOM, width=260)
-        refuse_unknown_choices(self.preset, lambda raw: self.refuse(
-            "Preset", f"{str(raw)[:40]!r} is not a preset"))
+        guard_client_changes(self.preset, lambda prop, raw: self.refuse(
+            "Preset", refusal(prop, raw, "is not a preset")))
         self.preset.param.watch(self._on_preset, "value")
         self._showing_preset = False
         self.tabs, self.group_box = {}, {}
@@ -147,12 +151,16 @@ class Dashboard(pn.viewable.Viewer):
         self.jobs = Latest(doc if doc is not None and doc.session_context else None)
         if self.jobs.doc is not None:
             pn.state.on_session_destroyed(lambda session_context: self.close())
+            self.jobs.doc.js_on_event("document_ready", CustomJS(
+                code=exports.UPLOAD_GUARD_JS,
+                args={"report": self.upload_report, "limit": exports.MAX_JSON_BYTES}))
         self._computed = self._variants_for = None     # the fields of what is shown
         # the other top-level tabs are built when first opened (a small first document)
         self.tab_box = {name: pn.Column(sizing_mode="stretch_width") for name in MAIN_TABS[1:]}
         self.theory_box = self.tab_box["Theory"]
         views = [self._compare()] + [self.tab_box[name] for name in MAIN_TABS[1:]]
-        self.main_tabs = pn.Tabs(*zip(MAIN_TABS, views), sizing_mode="stretch_width")
+        self.main_tabs = self._guarded_tabs(pn.Tabs(*zip(MAIN_TABS, views),
+                                                    sizing_mode="stretch_width"))
         self.main_tabs.param.watch(self._on_main_tab, "active")
         if query:
             self.load_query(query)
@@ -244,7 +252,8 @@ class Dashboard(pn.viewable.Viewer):
             if changed:
                 self.state.param.update(**changed)
             self._log(notices)
-            self._show(notices)
+            if changed or notices:      # a no-op (a value sent back to its widget) keeps them
+                self._show(notices)
         return notices
 
     @staticmethod
@@ -275,11 +284,16 @@ class Dashboard(pn.viewable.Viewer):
     # -- layout ------------------------------------------------------------------------------
     def _column(self, o):
         self.group_box[o] = {g: pn.Column(sizing_mode="stretch_width") for g in GROUPS}
-        self.tabs[o] = pn.Tabs(*[(name, self.group_box[o][g]) for name, g in zip(SUB_TABS, GROUPS)],
-                               sizing_mode="stretch_width")
+        self.tabs[o] = self._guarded_tabs(pn.Tabs(
+            *[(name, self.group_box[o][g]) for name, g in zip(SUB_TABS, GROUPS)],
+            sizing_mode="stretch_width"), f"Tabs of the {o} observer")
         self.tabs[o].param.watch(self._on_tab, "active")
         self._show_group(o, "time")
         return pn.Column(self.gains[o], self.tabs[o], sizing_mode="stretch_width")
+
+    def _guarded_tabs(self, tabs, label="Tabs"):
+        return guard_client_changes(tabs, lambda prop, raw: self.refuse(
+            label, refusal(prop, raw, f"is not a tab (0 to {len(tabs) - 1})")))
 
     def _show_group(self, o, group):
         """Put a group's figures into its tab (built on first show: a small first document)."""
@@ -291,7 +305,8 @@ class Dashboard(pn.viewable.Viewer):
         """Both columns show the same tab; its data is sent now if it changed while hidden."""
         with pn.io.hold():
             for tabs in self.tabs.values():
-                tabs.active = event.new
+                if tabs.active != event.new:    # (param.trigger fires even an equal value)
+                    tabs.active = event.new
             self._push()
 
     def _push(self):
@@ -335,6 +350,12 @@ class Dashboard(pn.viewable.Viewer):
     def _results_of_state(self):
         """The Results of the current state, or None (not computed yet, or no valid result)."""
         return None if self.error or self._computed != self._fields() else self._results
+
+    def _on_upload_refused(self, attr, old, new):
+        notice = exports.refused_upload(new)
+        if notice is not None:
+            self._log([notice])
+            self._show([notice])
 
     def import_values(self, values: dict, notices: list, filename: str | None = None):
         """Apply a parameter file (``exports.params_from_json``): notices name the file."""

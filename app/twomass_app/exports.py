@@ -516,6 +516,42 @@ def export_buttons(get_state: Callable[[], DashboardState],
     return pn.Row(*buttons, name="exports")
 
 
+#: Installed once per page: a file chosen in the import box that is larger than ``limit`` is
+#: never sent (Bokeh sends a file in one websocket message; above 20 MB the server closes the
+#: connection and the page is dead). The browser clears the box and reports the file's name
+#: and size in ``report`` (a ColumnDataSource) instead; the server says so in a notice.
+UPLOAD_GUARD_JS = """
+if (!window.__twomass_upload_guard) {
+  window.__twomass_upload_guard = true;
+  document.addEventListener('input', (ev) => {
+    const el = ev.composedPath()[0];
+    if (!(el instanceof HTMLInputElement) || el.type !== 'file' || el.accept !== '.json') { return; }
+    const big = Array.from(el.files || []).find((f) => f.size > limit);
+    if (big === undefined) { return; }
+    const root = el.getRootNode();
+    // the change event that follows must not reach the widget (it would upload the file)
+    root.addEventListener('change', (e) => { e.stopImmediatePropagation(); }, {capture: true, once: true});
+    el.value = '';
+    report.data = {name: [String(big.name).slice(0, 200)], size: [big.size]};
+  }, true);
+}
+"""
+
+
+def refused_upload(data) -> str | None:
+    """The notice for a file the browser did not send (``UPLOAD_GUARD_JS``'s report), checked
+    as any client value is: None when ``data`` is not such a report."""
+    try:
+        (name,), (size,) = data["name"], data["size"]
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not isinstance(name, str) or isinstance(size, bool) or not isinstance(size, (int, float)) \
+            or not 0 < size < 1e15:
+        return None
+    return (f"In the file {name[:80]!r}: the file is {size / 1e6:.1f} MB, more than "
+            f"{MAX_JSON_BYTES // 1024} kB; it was not sent and nothing changed")
+
+
 def import_widget(apply_values: Callable[[dict, list, str | None], None]):
     """A file input for a parameter file written by :func:`params_json`.
 
@@ -534,13 +570,17 @@ def import_widget(apply_values: Callable[[dict, list, str | None], None]):
     """
     import panel as pn
 
+    from .compat import guard_client_changes
+
     widget = pn.widgets.FileInput(accept=".json", multiple=False, name="import_params",
                                   label="Parameter file (.json)")
 
     def _on_upload(event):
         data = event.new
-        if data is None:
+        if data is None and not (isinstance(widget.filename, str) and widget.filename):
             return
+        if data is None:                    # Panel reads an empty file as no value
+            data = b""
         name = widget.filename
         if isinstance(data, list):          # multiple=True was set by someone: first file
             data = data[0] if data else b""
@@ -552,5 +592,12 @@ def import_widget(apply_values: Callable[[dict, list, str | None], None]):
         finally:
             widget.clear()     # empty the browser's input: the same file can be loaded again
 
+    def _refused(prop, raw):           # a tampered upload (not base64, a foreign property)
+        try:
+            apply_values({}, [f"the upload could not be read ({prop}); nothing changed"], None)
+        finally:
+            widget.clear()
+
+    guard_client_changes(widget, _refused)
     widget.param.watch(_on_upload, "value")
     return widget

@@ -17,8 +17,8 @@ from bokeh.plotting import figure
 
 import twomass as tm
 
-from .compat import refuse_unknown_choices
-from .controls import same
+from .compat import guard_client_changes
+from .controls import refusal, same
 from .jobs import MAPS, Busy, MapJob
 from .state import value_text
 
@@ -132,9 +132,10 @@ class RobustnessView(pn.viewable.Viewer):
                                   disable_math=True, name="robustness_stale",
                                   stylesheets=[".tm-stale { background: #fdecea; border: 1px "
                                                "solid #e6a19a; padding: 4px 10px; }"])
-        for w in (self.axis, self.n, self.metric):
-            refuse_unknown_choices(w, lambda raw, w=w: self.refuse(
-                w.label, f"{str(raw)[:40]!r} is not one of the choices; kept {w.value}"))
+        for w in (self.axis, self.n, self.metric, self.button):
+            guard_client_changes(w, lambda prop, raw, w=w: self.refuse(
+                w.label, refusal(prop, raw, "is not one of the choices")
+                + (f"; kept {w.value}" if prop == "value" else "")))
         self.button.on_click(self._run)
         self._job: MapJob | None = None
         self.metric.param.watch(lambda e: self._draw(), "value")
@@ -343,11 +344,17 @@ class RobustnessView(pn.viewable.Viewer):
 
     def _tap(self, observer, event):
         x, y = event.x, event.y
-        if self.map is None or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                       for v in (x, y)):
+        source = f"Robustness map ({observer} observer)"
+        if self.map is None:
+            self.refuse(source, "there is no map yet to load a cell from: press Compute maps")
+            return
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                   and math.isfinite(v) for v in (x, y)):
+            self.refuse(source, "the click has no position on the map; nothing loaded")
             return
         if not (LOG_LO - 0.5 <= x <= LOG_HI + 0.5 and -1.0 <= y <= 1.0):
-            return            # outside the map (a crafted event): nothing to load
+            self.refuse(source, "the click is outside the map; nothing loaded")
+            return
         i, j = self.map.nearest(10 ** x, y)
         try:
             scen = self.map.scenario(observer, i, j)
