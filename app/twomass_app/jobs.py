@@ -13,8 +13,8 @@ other page until it ends. So in a server session:
   place), and a map whose page has closed is dropped from the queue or stopped after its
   current chunk.
 
-The kernels release the GIL (numba ``nogil``), so the event loop keeps answering while they
-run. Without a document (tests, scripts, a notebook) everything runs at once, in the caller.
+The kernels release the GIL (numba ``nogil``) and the parallel batches started here use one
+core fewer than the machine has, so the event loop keeps answering while they run. Without a document (tests, scripts, a notebook) everything runs at once, in the caller.
 """
 from __future__ import annotations
 
@@ -34,6 +34,18 @@ MAX_WAITING_MAPS = 6
 
 _UPDATES = ThreadPoolExecutor(UPDATE_THREADS, thread_name_prefix="twomass-update")
 _MAP_THREADS = ThreadPoolExecutor(MAX_RUNNING_MAPS, thread_name_prefix="twomass-map")
+
+
+def _leave_a_core(work):
+    """``work`` run with one numba thread fewer than the cores (at least one): the parallel
+    batches of a page (Variants, maps) then leave a core to the event loop, which answers every
+    other page meanwhile. ``numba.set_num_threads`` is per calling thread."""
+    def run(*args, **kwargs):
+        import numba
+
+        numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS - 1))
+        return work(*args, **kwargs)
+    return run
 
 
 def _on_loop(doc, fn, *args) -> None:
@@ -91,7 +103,7 @@ class Latest:
 
     def _start(self, work, done) -> None:
         self._busy = True
-        future = _UPDATES.submit(work)
+        future = _UPDATES.submit(_leave_a_core(work))
         future.add_done_callback(lambda f: _on_loop(self.doc, self._finish, f, done))
 
     def _finish(self, future, done) -> None:
@@ -230,7 +242,7 @@ class MapQueue:
 
     def _start(self, job: MapJob) -> None:
         job.tell(job._place, 0)
-        self._executor.submit(self._run, job)
+        self._executor.submit(_leave_a_core(self._run), job)
 
     def _run(self, job: MapJob) -> None:
         try:
