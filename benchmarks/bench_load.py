@@ -137,18 +137,29 @@ def single(env):
 
 
 @contextlib.contextmanager
-def cluster(env, n=2):
+def cluster_state(env, n=2):
+    """nginx + ``n`` processes (deploy/cluster.sh); yields ``(url, app pids, state dir)``.
+
+    The state dir holds the servers' logs (``app1.log``...) and ``nginx.pid``. Everything
+    started is stopped on the way out, also when the start itself fails or is interrupted.
+    """
     with tempfile.TemporaryDirectory() as d:
-        out = subprocess.run(["bash", "deploy/cluster.sh", "start", d, str(n)], cwd=ROOT,
-                             env=dict(os.environ, **env), capture_output=True, text=True,
-                             check=True)
-        base = out.stdout.strip().splitlines()[-1]
         try:
+            out = subprocess.run(["bash", "deploy/cluster.sh", "start", d, str(n)], cwd=ROOT,
+                                 env=dict(os.environ, **env), capture_output=True, text=True,
+                                 check=True)
+            base = out.stdout.strip().splitlines()[-1]
             pids = [int(p) for p in Path(d, "app.pids").read_text().split()]
             wait_http(base + "/app")
-            yield base + "/app", app_pids(pids)
+            yield base + "/app", app_pids(pids), d
         finally:
             subprocess.run(["bash", "deploy/cluster.sh", "stop", d], cwd=ROOT, check=False)
+
+
+@contextlib.contextmanager
+def cluster(env, n=2):
+    with cluster_state(env, n) as (url, pids, _):
+        yield url, pids
 
 
 def _line(label, r):

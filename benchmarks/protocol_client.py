@@ -66,6 +66,7 @@ class Session:
         self._inbox: asyncio.Queue = asyncio.Queue()
         self._reader = None
         self.source_id = self.slider_id = None
+        self.doc = None
 
     async def open(self, timeout: float = 60.0) -> None:
         """Load the page, connect the websocket, pull the document and report it ready."""
@@ -92,6 +93,7 @@ class Session:
         await self._send("PULL-DOC-REQ", {})
         _, content = await self._expect("PULL-DOC-REPLY", timeout)
         doc = json.loads(content)["doc"]
+        self.doc = doc        # the pulled document as JSON (find models in it: find_models)
         src = _find(doc, lambda m: m.get("name") == "ColumnDataSource"
                     and m.get("attributes", {}).get("name") == self.source_name, [])
         sliders = _find(doc, lambda m: m.get("name") == "Slider" and str(
@@ -117,6 +119,76 @@ class Session:
                 return time.perf_counter() - t0
             if msgtype == "ERROR":
                 raise ProtocolError(content[:200])
+
+    def has_data(self) -> bool:
+        """The pulled document's source (``time_fast``) holds data (not an empty placeholder)."""
+        src = _find(self.doc, lambda m: m.get("id") == self.source_id and "attributes" in m, [])
+        return bool(src) and _has_rows(src[0]["attributes"].get("data"))
+
+    async def wait_data(self, timeout: float = 60.0, fail: str | None = None) -> None:
+        """Return once the source's data is there: in the pulled document, or else the first
+        ``PATCH-DOC`` that carries it (an app that computes the first data off its event loop).
+        ``fail``: as in :meth:`wait_patch`."""
+        if not self.has_data():
+            await self.wait_patch(self._marker.pattern, timeout, fail=fail)
+
+    async def set_value(self, model_id: str, attr: str, value) -> None:
+        """Change one property of a model, as a widget in the page does (no waiting)."""
+        await self._send("PATCH-DOC", {"events": [{
+            "kind": "ModelChanged", "model": {"id": model_id}, "attr": attr, "new": value}]})
+
+    async def send_event(self, name: str, model_id: str | None = None, **values) -> None:
+        """Send a Bokeh UI event (``button_click``, ``tap``...) as BokehJS does.
+
+        ``model_id`` is the model the event is about (a ``ModelEvent``'s ``model``); other
+        keyword arguments are the event's own values (e.g. ``x=..., y=...`` of a tap).
+        """
+        entries = ([["model", {"id": model_id}]] if model_id is not None else []) + \
+            [[k, v] for k, v in values.items()]
+        await self._send("PATCH-DOC", {"events": [{
+            "kind": "MessageSent", "msg_type": "bokeh_event",
+            "msg_data": {"type": "event", "name": name,
+                         "values": {"type": "map", "entries": entries}}}]})
+
+    async def click(self, button_id: str) -> None:
+        """Press a Button (the ``button_click`` event on its model; no waiting)."""
+        await self.send_event("button_click", button_id)
+
+    async def wait_patch(self, pattern: str, timeout: float = 60.0, fail: str | None = None) -> str:
+        """Wait for a ``PATCH-DOC`` whose content matches the regex ``pattern``; returns it.
+
+        Messages before it are dropped. With ``fail``, a patch matching that regex first
+        raises :class:`ProtocolError` (e.g. the app's own error text).
+        """
+        want, bad = re.compile(pattern), re.compile(fail) if fail else None
+        deadline = time.perf_counter() + timeout
+        while True:
+            msgtype, content = await self._next(deadline - time.perf_counter())
+            if msgtype == "ERROR":
+                raise ProtocolError(content[:200])
+            if msgtype != "PATCH-DOC":
+                continue
+            if bad is not None and (m := bad.search(content)):
+                raise ProtocolError(f"the server sent {content[m.start():m.start() + 160]!r}")
+            if want.search(content):
+                return content
+
+    async def open_tab(self, title: str, expect: str | None = None,
+                       timeout: float = 60.0) -> dict | None:
+        """Open the tab titled ``title`` (``Tabs.active`` of the Tabs that has it).
+
+        With ``expect`` (a regex), wait for the server's patch that matches it (Panel fills a
+        lazily built tab then) and return it parsed; else return None without waiting.
+        """
+        for tabs in find_models(self.doc, "Tabs"):
+            titles = [p.get("attributes", {}).get("title") if isinstance(p, dict) else None
+                      for p in tabs.get("attributes", {}).get("tabs", [])]
+            if title in titles:
+                await self.set_value(tabs["id"], "active", titles.index(title))
+                if expect is None:
+                    return None
+                return json.loads(await self.wait_patch(expect, timeout))
+        raise ProtocolError(f"no tab {title!r} in the document")
 
     async def close(self) -> None:
         if self.ws is not None:
@@ -183,5 +255,39 @@ async def session_run(url: str, changes: int, think: float, latencies: list, err
             await hold.wait()
     except Exception as exc:  # noqa: BLE001 - every failure is counted, not raised
         errors.append(f"{type(exc).__name__}: {exc}"[:200])
+    finally:
+        await s.close()
+
+
+def find_models(node, kind: str, **attributes) -> list[dict]:
+    """Models of type ``kind`` in a document or patch JSON whose attributes have the given
+    values, e.g. ``find_models(doc, "Button", label="Compute maps")``. ``kind`` also matches
+    the last part of a dotted type name (Panel's ``panel.models.widgets.Button``)."""
+    return _find(node, lambda m: str(m.get("name")).rsplit(".", 1)[-1] == kind and all(
+        m.get("attributes", {}).get(k) == v for k, v in attributes.items()), [])
+
+
+def _has_rows(data) -> bool:
+    """A serialized ColumnDataSource ``data`` whose first column is not empty."""
+    entries = data.get("entries") if isinstance(data, dict) and data.get("type") == "map" \
+        else list(data.items()) if isinstance(data, dict) else []
+    if not entries:
+        return False
+    column = entries[0][1]
+    if isinstance(column, dict) and column.get("type") == "ndarray":
+        return bool(column.get("shape")) and column["shape"][0] > 0
+    return bool(column)
+
+
+async def page_time(url: str, timeout: float = 60.0) -> float:
+    """A new visitor's page: ``GET`` the page, open the websocket and pull the document, until
+    the time responses' data is there (:meth:`Session.open`, :meth:`Session.wait_data`);
+    seconds. Raises on failure."""
+    s = Session(url)
+    t0 = time.perf_counter()
+    try:
+        await s.open(timeout)
+        await s.wait_data(timeout - (time.perf_counter() - t0))
+        return time.perf_counter() - t0
     finally:
         await s.close()

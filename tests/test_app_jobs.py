@@ -24,6 +24,9 @@ class Loop:
         self.calls, self.lock = [], threading.Lock()
         self.closed = False
 
+    def add_callback(self, fn):       # the IOLoop's thread-safe entry: straight to the document
+        fn()
+
     def add_next_tick_callback(self, fn):
         if self.closed:
             raise RuntimeError("document destroyed")
@@ -49,7 +52,7 @@ class Loop:
 
 def test_latest_runs_work_on_a_worker_thread_and_reports_on_the_loop():
     loop, seen = Loop(), []
-    jobs = Latest(loop)
+    jobs = Latest(loop, loop)
     jobs.submit(lambda: threading.current_thread().name, lambda r, e: seen.append((r, e)))
     assert jobs.busy
     loop.run()
@@ -60,7 +63,7 @@ def test_latest_runs_work_on_a_worker_thread_and_reports_on_the_loop():
 
 def test_latest_computes_only_the_newest_of_the_requests_made_while_one_runs():
     loop, seen, gate = Loop(), [], threading.Event()
-    jobs = Latest(loop)
+    jobs = Latest(loop, loop)
     jobs.submit(lambda: gate.wait(10) and "first", lambda r, e: seen.append(r))
     for k in range(5):               # five more while the first runs: only the last is computed
         jobs.submit(lambda k=k: f"request {k}", lambda r, e: seen.append(r))
@@ -73,7 +76,7 @@ def test_latest_computes_only_the_newest_of_the_requests_made_while_one_runs():
 
 def test_latest_hands_an_exception_to_done_and_keeps_working():
     loop, seen = Loop(), []
-    jobs = Latest(loop)
+    jobs = Latest(loop, loop)
     jobs.submit(lambda: 1 / 0, lambda r, e: seen.append(type(e)))
     loop.run()
     jobs.submit(lambda: 2, lambda r, e: seen.append(r))
@@ -83,7 +86,7 @@ def test_latest_hands_an_exception_to_done_and_keeps_working():
 
 def test_latest_after_close_shows_nothing():
     loop, seen, gate = Loop(), [], threading.Event()
-    jobs = Latest(loop)
+    jobs = Latest(loop, loop)
     jobs.submit(lambda: gate.wait(10), lambda r, e: seen.append("first"))
     jobs.submit(lambda: 1, lambda r, e: seen.append("second"))
     jobs.close()
@@ -110,7 +113,7 @@ def _map(loop, log, gate=None, steps=3):
 
     return MapJob(loop, work, lambda n: log.append(("place", n)),
                   lambda f: log.append(("progress", round(f, 2))),
-                  lambda r, e: log.append(("done", r, e)))
+                  lambda r, e: log.append(("done", r, e)), loop=loop)
 
 
 def test_map_queue_runs_one_map_tells_the_others_their_place_and_refuses_beyond():
@@ -174,7 +177,7 @@ def test_map_error_reaches_the_page():
         raise ValueError("no design")
 
     queue.submit(MapJob(loop, work, lambda n: None, lambda f: None,
-                        lambda r, e: log.append((r, str(e)))))
+                        lambda r, e: log.append((r, str(e))), loop=loop))
     while queue.counts != (0, 0):
         loop.run(0.05)
     loop.run(0.05)

@@ -175,3 +175,14 @@ def test_protocol_client_finds_panel_models_and_empty_sources():
     assert not pc._has_rows({"type": "map", "entries": [["t", {**nd, "shape": [0]}]]})
     assert not pc._has_rows({"type": "map", "entries": [["t", []]]})
     assert not pc._has_rows({"type": "map", "entries": []})
+
+
+def test_bench_class_log_errors_counts_repeats(tmp_path):
+    import bench_class
+
+    (tmp_path / "app1.log").write_text("".join(
+        f"2026-12-16 08:19:24,77{i} E-1001 (BAD_COLUMN_NAME): Glyph refers to nonexistent "
+        f"column name. : x='t', y='{y}' {{renderer: GlyphRenderer(id='p16{i}', ...)}}\n"
+        for i, y in enumerate(("T_s", "T_M", "T_s"))))
+    (lines,) = bench_class.log_errors(tmp_path)
+    assert "E-1001 (BAD_COLUMN_NAME)" in lines and lines.endswith("(3x)")

@@ -166,7 +166,9 @@ class Dashboard(pn.viewable.Viewer):
             self.load_query(query)
         self.state.param.watch(self._on_change, list(FIELDS))
         self.state.param.watch(self._on_view, ["view"])
-        self.update()
+        # the first data go with the page (its document is built from them; the step budget
+        # bounds the work): a result handed back later would patch a page not yet attached
+        self.update(at_once=True)
 
     # -- the one way in ----------------------------------------------------------------------
     def request(self, changes: dict, source: str) -> bool:
@@ -425,8 +427,9 @@ class Dashboard(pn.viewable.Viewer):
             return {}
         return {"slow_r": s.design("slow").r, "fast_H": s.design("fast").H}
 
-    def update(self):
-        """Show the current state: controls, preset and map marker now, its data once computed."""
+    def update(self, at_once: bool = False):
+        """Show the current state: controls, preset and map marker now, its data once computed
+        (``at_once``: in the caller, however heavy)."""
         with pn.io.hold():
             self._show_columns()
             self.controls.show(self._in_use())
@@ -434,12 +437,12 @@ class Dashboard(pn.viewable.Viewer):
             if self._robustness is not None:
                 self._robustness.follow_state()
             self._publish_url()
-        self._compute()
+        self._compute(at_once)
 
     def _fields(self) -> dict:
         return {k: getattr(self.state, k) for k in FIELDS}
 
-    def _compute(self):
+    def _compute(self, at_once: bool = False):
         """Compute what the page lacks for the current state: its Compare data, and the
         Variants table when that tab is open (:mod:`.jobs`: off the event loop in a server
         session, one computation at a time per page; light Compare updates run at once)."""
@@ -453,7 +456,7 @@ class Dashboard(pn.viewable.Viewer):
         except ValueError as exc:      # a state that no path into it lets through
             self._show_results(key, exc)
             return
-        if want_compare and not want_variants and run_steps(key) <= LIGHT_STEPS:
+        if want_compare and not want_variants and (at_once or run_steps(key) <= LIGHT_STEPS):
             self._show_results(key, _attempt(compute_scenarios, scen))
             return
 

@@ -48,12 +48,37 @@ def _leave_a_core(work):
     return run
 
 
-def _on_loop(doc, fn, *args) -> None:
-    """Call ``fn(*args)`` on the document's event loop (from any thread); a closed page: drop."""
+def _loop():
+    """The event loop of the calling thread (a server session's), or None."""
+    from tornado.ioloop import IOLoop
+
     try:
-        doc.add_next_tick_callback(lambda: fn(*args))
-    except Exception:  # noqa: BLE001 - the session is gone (destroyed documents refuse)
-        log.debug("page closed before its result arrived")
+        return IOLoop.current(instance=False)
+    except RuntimeError:
+        return None
+
+
+def _on_loop(loop, doc, fn, *args) -> None:
+    """Call ``fn(*args)`` as a callback of the document, from any thread.
+
+    ``IOLoop.add_callback`` is the one thread-safe way onto the loop; there the document's own
+    next-tick callback takes its lock (Bokeh sends the model changes it makes).
+    """
+    def add():
+        try:
+            doc.add_next_tick_callback(lambda: fn(*args))
+        except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
+            log.info("page closed before its result arrived (%s)", type(exc).__name__)
+    loop.add_callback(add)
+
+
+def _at_once(work, done) -> None:
+    try:
+        result = work()
+    except Exception as exc:  # noqa: BLE001 - handed to done, as in a server session
+        done(None, exc)
+    else:
+        done(result, None)
 
 
 class Latest:
@@ -63,10 +88,13 @@ class Latest:
     ----------
     doc : bokeh.document.Document or None
         The page. ``None``: :meth:`submit` runs the work at once in the caller.
+    loop : tornado.ioloop.IOLoop, optional
+        The page's event loop (default: the caller's, which must be the page's).
     """
 
-    def __init__(self, doc=None):
+    def __init__(self, doc=None, loop=None):
         self.doc = doc
+        self.loop = loop          # the page's event loop: taken at the first submit (on it)
         self._busy = False
         self._next: tuple | None = None
         self._closed = False
@@ -83,17 +111,16 @@ class Latest:
         it and replaces any other that was waiting (whose ``done`` is never called).
         """
         if self.doc is None:
-            try:
-                result = work()
-            except Exception as exc:  # noqa: BLE001 - handed to done, as in a server session
-                done(None, exc)
-            else:
-                done(result, None)
+            _at_once(work, done)
             return
         if self._closed:
             return
         if self._busy:
             self._next = (work, done)
+            return
+        self.loop = self.loop or _loop()
+        if self.loop is None:         # not called on an event loop after all: at once, here
+            _at_once(work, done)
             return
         self._start(work, done)
 
@@ -104,7 +131,7 @@ class Latest:
     def _start(self, work, done) -> None:
         self._busy = True
         future = _UPDATES.submit(_leave_a_core(work))
-        future.add_done_callback(lambda f: _on_loop(self.doc, self._finish, f, done))
+        future.add_done_callback(lambda f: _on_loop(self.loop, self.doc, self._finish, f, done))
 
     def _finish(self, future, done) -> None:
         self._busy = False
@@ -140,10 +167,13 @@ class MapJob:
         ``progress(fraction)``.
     done : callable
         ``done(result, error)``; ``error`` is an exception or None.
+    loop : tornado.ioloop.IOLoop, optional
+        The page's event loop (default: the caller's).
     """
 
-    def __init__(self, doc, work, place, progress, done):
+    def __init__(self, doc, work, place, progress, done, loop=None):
         self.doc, self.work = doc, work
+        self.loop = loop or (_loop() if doc is not None else None)
         self._place, self._progress, self._done = place, progress, done
         self.cancelled = False
 
@@ -152,8 +182,10 @@ class MapJob:
             return
         if self.doc is None:
             fn(*args)
+        elif self.loop is None:       # made off the event loop: the document queues it
+            self.doc.add_next_tick_callback(lambda: fn(*args))
         else:
-            _on_loop(self.doc, fn, *args)
+            _on_loop(self.loop, self.doc, fn, *args)
 
     def progress(self, fraction: float) -> None:
         """From the worker thread, between chunks: report, or stop if the page has closed."""
