@@ -64,6 +64,13 @@ def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(co
     assert select._process_property_change({"value": "zzz"}) == {}
     assert select._process_property_change({"value": ""}) == {}
     assert select._process_property_change({"value": "b"}) == {"value": "b"}
+    # a Select with {label: value} options: the browser sends the value (Bokeh's options are
+    # (value, label) pairs), which must be taken (the docker check's metric change was refused)
+    metric = compat.guard_client_changes(
+        pn.widgets.Select(options={"ω_L overshoot": "overshoot", "IAE": "iae"}),
+        lambda p, v: refused.append((p, v)))
+    assert metric._process_property_change({"value": "iae"}) == {"value": "iae"}
+    assert metric._process_property_change({"value": "IAE"}) == {}   # a label is not sent
     radio = pn.widgets.RadioButtonGroup(options=["x", "y"])
     assert radio._process_property_change({"active": -1}) == {"value": "y"}   # unwrapped: last
     compat.guard_client_changes(radio, lambda p, v: refused.append((p, v)))
@@ -82,7 +89,7 @@ def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(co
     assert slider._process_property_change({"start": float("nan")}) == {}
     assert slider._process_property_change({"value": 10 ** 400}) == {}
     assert slider._process_property_change({"value": 0.25}) == {"value": 0.25}
-    assert [p for p, _ in refused] == ["value", "value", "active", "active", "active",
+    assert [p for p, _ in refused] == ["value", "value", "value", "active", "active", "active",
                                        "disabled", "start", "value"]
 
 

@@ -62,6 +62,17 @@ def _count(widget) -> int:
     return len(items)
 
 
+def _option_texts(widget):
+    """What a browser sends for a Select's options: its labels for list options, the values
+    as text for ``{label: value}`` options (Bokeh's options are then (value, label) pairs);
+    None for other widgets."""
+    labels = getattr(widget, "labels", None)
+    if not isinstance(labels, list):
+        return None
+    options = widget.options
+    return [str(v) for v in options.values()] if isinstance(options, dict) else labels
+
+
 def _bad_change(widget, msg: dict):
     """(property, value) of the first client change this widget cannot take, else None."""
     for prop, value in msg.items():
@@ -72,8 +83,8 @@ def _bad_change(widget, msg: dict):
                 return prop, value
             if prop == "active" and not 0 <= value < _count(widget):   # -1: Python's last
                 return prop, value
-        labels = getattr(widget, "labels", None)   # a Select: the browser sends a label
-        if prop == "value" and isinstance(labels, list) and value not in labels:
+        sent = _option_texts(widget)
+        if prop == "value" and sent is not None and value not in sent:
             return prop, value
     return None
 
