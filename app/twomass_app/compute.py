@@ -188,16 +188,12 @@ VARIANTS = (
 VARIANT_METRICS = ("overshoot", "settling_time", "dip", "recovery_time", "iae", "stable")
 
 
-def variants(state) -> dict:
-    """Metrics of the variants of the current state, fast, slow and plain PI (one batch).
-
-    Returns columns for a table: ``variant``, then ``<observer>_<metric>`` as text.
-    """
-    return variants_of(scenarios(state))
-
-
 def variants_of(base: dict) -> dict:
-    """:func:`variants` for the scenarios of :func:`scenarios` (no UI, any thread)."""
+    """Metrics of the variants of a state, fast, slow and plain PI (one batch; no UI, any thread).
+
+    ``base`` holds the state's scenarios (:func:`scenarios`). Returns columns for a table:
+    ``variant``, then ``<observer>_<metric>`` as text.
+    """
     rows, scenarios = [], []
     for label, changes in VARIANTS:
         try:

@@ -89,7 +89,7 @@ class Latest:
     doc : bokeh.document.Document or None
         The page. ``None``: :meth:`submit` runs the work at once in the caller.
     loop : tornado.ioloop.IOLoop, optional
-        The page's event loop (default: the caller's, which must be the page's).
+        The page's event loop (default: the loop :meth:`submit` is first called on).
     """
 
     def __init__(self, doc=None, loop=None):
