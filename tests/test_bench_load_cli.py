@@ -22,7 +22,12 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
     (["--soak", "-3"], "argument --soak: -3 is outside [0, 100000]"),
 ])
 def test_bad_flags_are_usage_errors(args, message):
-    out = subprocess.run([sys.executable, "benchmarks/bench_load.py", *args], cwd=ROOT,
+    _assert_usage_error("bench_load.py", args, message)
+
+
+def _assert_usage_error(script, args, message):
+    """``benchmarks/<script> <args>``: exit 2 with ``message`` on stderr, no traceback."""
+    out = subprocess.run([sys.executable, f"benchmarks/{script}", *args], cwd=ROOT,
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert message in out.stderr
@@ -49,11 +54,7 @@ def test_good_flags_parse_to_their_values():
     (["--rss-limit-mb", "nan"], "argument --rss-limit-mb: nan is outside [50, 65536]"),
 ])
 def test_bench_class_bad_flags_are_usage_errors(args, message):
-    out = subprocess.run([sys.executable, "benchmarks/bench_class.py", *args], cwd=ROOT,
-                         capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2
-    assert message in out.stderr
-    assert "Traceback" not in out.stderr
+    _assert_usage_error("bench_class.py", args, message)
 
 
 def test_bench_class_defaults_are_the_class_of_issue_12():
