@@ -183,8 +183,7 @@ class Computed:
                                         [pi["overshoot"], pi["settling_time"]])
         rows["load dip / recovery"] = ([me["dip"], me["recovery_time"]],
                                        [pi["dip"], pi["recovery_time"]])
-        poles = loop.poles_s if self.sampled else loop.poles
-        rows["verdict"] = (loop.stable, float(max(poles.real)), bool(me["stable"]))
+        rows["verdict"] = (loop.stable, float(max(loop.poles.real)), bool(me["stable"]))
         return rows
 
 

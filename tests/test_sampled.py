@@ -9,6 +9,9 @@ Independent references:
   of the continuous plant and of the two observer paths (d̂ = ZOH{ω_o/(s+ω_o)} T_M
   - ZOH{J_n ω_o s/(s+ω_o)} ω_M) closed with ``control.interconnect``;
 * the continuous ClosedLoop for T -> 0.
+
+Both loop types share one interface (``sample_time``, s-plane ``poles``, ``stable``,
+``frequency_response``, ``margins``); the z-plane poles are the sampled loop's ``poles_z``.
 """
 import dataclasses
 import math
@@ -18,6 +21,7 @@ import control
 import numpy as np
 import pytest
 
+import _reference as ref
 import twomass
 from twomass import ClosedLoop, DisturbanceObserver, Scenario
 from twomass.loops import LOOP_NAMES, Margins
@@ -162,6 +166,7 @@ def block_diagram(sl: SampledLoop):
         observed = control.interconnect(blocks, inplist=["u", "TL"], outlist=["wM"], dt=T)
         pi_e = control.tf2ss(control.tf([sl.Kp, sl.KI * T - sl.Kp], [1, -1], dt=T))  # Kp + KI T/(z-1)
     return {
+        "closed": closed,
         "ref_to_omega_M": closed[0, 0], "ref_to_omega_L": closed[1, 0],
         "load_to_omega_M": closed[0, 1], "load_to_omega_L": closed[1, 1],
         "plant_observed": observed[0, 0],
@@ -180,12 +185,12 @@ def test_matches_block_diagram(kind, T, R0, path):
                  err_Ks=0.2)
     cl = s.loop()
     sl = SampledLoop(cl.plant, cl.Kp, cl.KI, cl.observer, T, path)
-    ref = block_diagram(sl)
+    bd = block_diagram(sl)
     w = np.logspace(-2, 0, 60) * sl.nyquist * 0.999
     got = sl.frequency_response(w)
     assert tuple(got) == LOOP_NAMES
     for name in LOOP_NAMES:
-        expected = np.squeeze(control.frequency_response(ref[name], w).complex)
+        expected = np.squeeze(control.frequency_response(bd[name], w).complex)
         np.testing.assert_allclose(got[name], expected, rtol=1e-8, atol=1e-12 * np.max(np.abs(expected)),
                                    err_msg=name)
     # python-control's own evaluation of our objects agrees with ours
@@ -205,6 +210,60 @@ def test_closed_loop_is_feedback_of_open_loop():
                                expected, rtol=1e-7)
 
 
+POLE_CASES = [(k, T, R0) for k in KINDS for T in (0.01, 0.1) for R0 in (0.2, 1.0, 5.0)]
+
+
+@pytest.mark.parametrize("kind,T,R0", POLE_CASES)
+def test_poles_are_block_diagram_eigenvalues(kind, T, R0):
+    s = Scenario(observer=kind, inertia_ratio=R0, sample_time=T, err_JM=-0.1, err_JL=0.15,
+                 err_Ks=0.2)
+    sl = sampled_loop(s)
+    eig = np.linalg.eigvals(block_diagram(sl)["closed"].A)
+    extra = []
+    if sl.observer.feedback_gain != 0.0:
+        # the block diagram filters T_M and ω_M in two blocks with the same pole e^{-ω_o T};
+        # only their difference d̂ is fed back, so one copy of that pole never leaves the filters
+        extra = [math.exp(-sl.observer.omega_o * T)]
+    assert len(sl.poles_z) == len(sl.poles) == len(eig) - len(extra)
+    assert ref.match_roots(np.append(sl.poles_z, extra), eig, 1e-9)
+    assert np.all(np.diff(np.abs(sl.poles_z)) <= 0)                 # z: dominant first
+    # s-plane: z = e^{sT} gives the block diagram's z-poles back, imaginary parts below Nyquist
+    assert ref.match_roots(np.append(np.exp(sl.poles * T), extra), eig, 1e-9)
+    assert np.all(np.abs(sl.poles.imag) <= math.pi / T * (1 + 1e-12))
+    assert np.all(np.diff(sl.poles.real) >= 0)                      # sorted like ClosedLoop.poles
+    assert sl.stable == bool(np.all(np.abs(eig) < 1.0)) == bool(np.all(sl.poles.real < 0.0))
+
+
+def test_s_plane_poles_are_the_decay_rates_of_the_simulation():
+    """Re s = ln|z| / T of the dominant pole is the per-second growth of the unstable sampled loop."""
+    T = 0.05
+    s = linear(observer="fast", sample_time=T, disturbance_step=0.0)
+    sl = sampled_loop(s)
+    r, every = sampled_sim(s)
+    e = np.abs(r.omega_L[::every] - s.ref_step)
+    ok = np.flatnonzero(np.isfinite(e) & (e < 1e6) & (e > 0))
+    k2 = ok[-1]
+    W = int(math.ceil(2 * math.pi / abs(np.angle(sl.poles_z[0]))))   # one oscillation period
+    k1 = k2 - 4 * W
+    rate = math.log(np.max(e[k2 - W:k2 + 1]) / np.max(e[k1 - W:k1 + 1])) / ((k2 - k1) * T)
+    assert sl.poles.real.max() > 0
+    assert rate == pytest.approx(sl.poles.real.max(), rel=3e-2)
+
+
+@pytest.mark.parametrize("kind,T", [("fast", 0.03), ("fast", 0.05), ("slow", 0.2), ("pi", 0.2)])
+def test_one_interface_for_continuous_and_sampled_loops(kind, T):
+    s = Scenario(observer=kind)
+    c, d = discrete_or_continuous(s), discrete_or_continuous(s.replace(sample_time=T))
+    assert isinstance(c, ClosedLoop) and isinstance(d, SampledLoop)
+    assert c.sample_time == 0.0 and d.sample_time == T
+    for loop in (c, d):
+        # the s-plane on both: stable exactly when every pole has Re < 0
+        assert loop.stable == bool(loop.poles.real.max() < 0.0)
+        assert np.all(np.diff(loop.poles.real) >= 0)
+    assert not hasattr(c, "poles_z")
+    assert d.stable is (kind != "fast" or T < 0.04)      # test_fast_observer_destabilized
+
+
 # ---------------------------------------------------------------- (2) T -> 0
 @pytest.mark.parametrize("R0", [0.2, 1.0, 4.0])
 @pytest.mark.parametrize("kind", KINDS)
@@ -219,8 +278,8 @@ def test_small_sample_time_approaches_continuous(kind, R0):
     # measured at T = 1e-4: <= 5.7e-3 (fast, R0 = 0.2), 6.3e-4 (fast, R0 = 1), 1.1e-4 (slow, pi)
     assert errs[1e-4] < (1e-2 if kind == "fast" else 2e-4)
     assert 8.0 < errs[1e-3] / errs[1e-4] < 12.5          # first order in T
-    # the z-plane poles map back to the continuous ones: s_i = log(z_i) / T
-    ps, pc = sl.poles_s, cl.poles
+    # the s-plane poles log(z_i) / T approach the continuous ones
+    ps, pc = sl.poles, cl.poles
     assert len(ps) == len(pc)
     for p in pc:
         assert np.min(np.abs(ps - p)) < 2e-2 * abs(p) + 1e-9
@@ -245,7 +304,7 @@ def test_poles_predict_divergence(kind, T_stable, T_unstable):
             e = np.abs(sim[::every])
             ok = np.flatnonzero(np.isfinite(e) & (e < 1e6))
             # compare the envelope over one period of the dominant pole, 3 periods apart
-            W = int(math.ceil(2 * math.pi / max(abs(np.angle(sl.poles[0])), 0.1)))
+            W = int(math.ceil(2 * math.pi / max(abs(np.angle(sl.poles_z[0])), 0.1)))
             k2 = ok[-1]
             k1 = k2 - 3 * W
             growth = (np.max(e[k2 - W:k2 + 1]) / np.max(e[k1 - W:k1 + 1])) ** (1.0 / (k2 - k1))

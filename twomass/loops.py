@@ -191,8 +191,17 @@ class ClosedLoop:
         object.__setattr__(self, "characteristic_polynomial", Phi)
 
     @property
+    def sample_time(self) -> float:
+        """Controller sample time (s): 0, the controller is continuous.
+
+        The interface shared with :class:`twomass.sampled.SampledLoop` (whose
+        ``sample_time`` is T > 0), as scipy's ``dt`` and python-control's ``isdtime``.
+        """
+        return 0.0
+
+    @property
     def poles(self) -> np.ndarray:
-        """Closed-loop poles (rad/s), sorted by real part."""
+        """Closed-loop poles (rad/s), the roots of Φ, sorted by real part."""
         p = np.roots(self.characteristic_polynomial)
         return p[np.argsort(p.real)]
 

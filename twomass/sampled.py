@@ -107,6 +107,13 @@ class SampledLoop:
 
     Attributes
     ----------
+    sample_time : float
+        T (s), as given; :attr:`ClosedLoop.sample_time` is 0. The two loop types share
+        ``sample_time``, the s-plane :attr:`poles`, :attr:`stable`, :meth:`frequency_response`,
+        :meth:`margins` and :meth:`tf` (as scipy's ``dt`` and python-control's ``isdtime``
+        tell a discrete system from a continuous one); the z-plane poles are
+        :attr:`poles_z`. There is no characteristic polynomial in s, hence no CDM form
+        (``gamma``, ``tau``): :meth:`Scenario.loop` gives the continuous loop's.
     matrices : dict
         ``name -> (A - I, B, C, D)`` of the discrete state-space model of every
         loop in :data:`LOOP_NAMES` (A - I is kept because A -> I for T -> 0).
@@ -270,21 +277,28 @@ class SampledLoop:
         return M + np.eye(len(M))
 
     @property
-    def poles(self) -> np.ndarray:
-        """Closed-loop poles in the z-plane, sorted by decreasing modulus."""
+    def poles_z(self) -> np.ndarray:
+        """Closed-loop poles in the z-plane (eigenvalues of :attr:`A`), by decreasing modulus."""
         p = np.linalg.eigvals(self.A)
         return p[np.argsort(-np.abs(p), kind="stable")]
 
     @property
-    def poles_s(self) -> np.ndarray:
-        """Equivalent s-plane poles log(z) / T (principal branch), same order as :attr:`poles`."""
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles in the s-plane (rad/s), sorted by real part like :attr:`ClosedLoop.poles`.
+
+        The s-plane equivalents s = ln(z) / T of :attr:`poles_z` (principal branch, so
+        |Im s| <= π/T: a mode above the Nyquist frequency shows at its alias). Re s = ln|z| / T
+        is the mode's decay rate (1/s): Re s < 0 exactly when |z| < 1, and for T -> 0 these
+        approach the continuous loop's poles. A pole at z = 0 has Re s = -inf.
+        """
         with np.errstate(divide="ignore"):
-            return np.log(self.poles.astype(complex)) / self.sample_time
+            p = np.log(self.poles_z.astype(complex)) / self.sample_time
+        return p[np.argsort(p.real, kind="stable")]
 
     @property
     def spectral_radius(self) -> float:
-        """Largest pole modulus max |z| (< 1 when stable)."""
-        return float(np.max(np.abs(self.poles)))
+        """Largest pole modulus max |z| of :attr:`poles_z` (< 1 when stable)."""
+        return float(np.max(np.abs(self.poles_z)))
 
     @property
     def stable(self) -> bool:
@@ -454,8 +468,11 @@ def discrete_or_continuous(scenario, observer: str | None = None, real: bool = T
     Returns
     -------
     ClosedLoop or SampledLoop
-        Both have ``frequency_response(omega, names)``, ``poles`` (s-plane for
-        ClosedLoop, z-plane for SampledLoop), ``stable`` and ``margins()``.
+        Both have ``sample_time`` (0 for ClosedLoop, T for SampledLoop),
+        ``frequency_response(omega, names)``, ``poles`` in the s-plane (rad/s; ln(z)/T for
+        SampledLoop, whose z-plane poles are ``poles_z``), ``stable``, ``margins()`` and
+        ``tf(name)``. Only ClosedLoop has the CDM form (``characteristic_polynomial``,
+        ``gamma``, ``tau``).
     """
     if scenario.sample_time > 0:
         return sampled_loop(scenario, observer, real=real)

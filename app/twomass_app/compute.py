@@ -88,8 +88,8 @@ def gains_table(observer: str, design, loop) -> list[tuple[str, str, str]]:
              ("KI", _fmt(design.KI), "eq. (26)" if observer == "fast" else "Kp ω_c, eq. (29)"),
              ("τ", _fmt(design.tau), "eq. (24)" if observer == "fast" else "eq. (36) / ω_a"),
              ("γ nominal", _fmt(design.gamma), "eqs. (17)-(19)" if observer == "fast" else "eqs. (32)-(35)"),
-             ("γ real loop", _fmt(getattr(loop, "gamma", None)),
-              "model error, finite ω_o" if hasattr(loop, "gamma") else "sampled: no CDM form"),
+             ("γ real loop", _fmt(None if loop.sample_time else loop.gamma),
+              "sampled: no CDM form" if loop.sample_time else "model error, finite ω_o"),
              ("gain margin", gm, "real loop"), ("phase margin", pm, "real loop")]
     return rows
 
@@ -104,10 +104,6 @@ def _frequency_grid(scenario):
     if scenario.sample_time > 0:     # the sampled response repeats above Nyquist: cut there
         w = w[w < math.pi / scenario.sample_time]
     return w
-
-
-def _s_poles(loop):
-    return loop.poles_s if hasattr(loop, "poles_s") else loop.poles
 
 
 def scenarios(state) -> dict:
@@ -150,8 +146,8 @@ def compute_scenarios(scen: dict) -> Results:
             "pi_ref_db": _db(pi_fr["ref_to_omega_L"]), "pi_load_db": _db(pi_fr["load_to_omega_L"]),
         }
         design = s.design()
-        res.poles[o] = {"nominal": _poles(_s_poles(_loop(s, real=False))),
-                        "real": _poles(_s_poles(loop))}
+        res.poles[o] = {"nominal": _poles(_loop(s, real=False).poles),
+                        "real": _poles(loop.poles)}
         a_nom, g_nom, _ = _cdm(design.characteristic_polynomial())
         cont = s.loop() if sampled else loop      # CDM works on the continuous polynomial
         a_real, g_real, why = _cdm(cont.characteristic_polynomial)
@@ -166,7 +162,7 @@ def compute_scenarios(scen: dict) -> Results:
         res.metrics[o] = sim.metrics
         res.gains[o] = gains_table(o, design, loop)
         stable_lin = loop.stable
-        worst = float(np.max(_s_poles(loop).real))
+        worst = float(np.max(loop.poles.real))
         nl = "stable" if sim.metrics["stable"] else "NOT stable (limit cycle or divergence)"
         kind = "sampled real loop" if sampled else "linear real loop"
         res.verdict[o] = (f"{kind} {'stable' if stable_lin else 'UNSTABLE'} "
