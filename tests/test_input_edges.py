@@ -118,6 +118,32 @@ def test_simulation_steps_does_not_raise_above_max_steps():
     assert f"{n} steps > {sim.MAX_STEPS}" in str(info.value)
 
 
+def test_check_steps_is_the_count_simulate_runs_or_its_refusal():
+    s = Scenario(K_s=100.0)
+    assert sim.check_steps(s, 11) == sim.simulation_steps(s, 11) == 3550     # the doctest case
+    at_limit = Scenario(t_end=1000.0, K_s=79710.0, disturbance_time=1.0)
+    assert sim.check_steps(at_limit) == sim.MAX_STEPS
+    over = Scenario(K_s=1e6, t_end=1000.0, disturbance_time=1.0)
+    with pytest.raises(ValueError) as checked:
+        sim.check_steps(over, 11)
+    with pytest.raises(ValueError) as run:
+        simulate(over, n_points=11)
+    assert str(checked.value) == str(run.value)
+    with pytest.raises(ValueError, match="n_points"):
+        sim.check_steps(s, 10)
+
+
+@pytest.mark.parametrize("n, ok", [(11, True), (100_001, True), (np.int64(2001), True),
+                                   (10, False), (100_002, False), (2001.0, False), (True, False)])
+def test_check_n_points_is_the_simulation_grid_bound(n, ok):
+    assert sim.N_POINTS_RANGE == (11, 100_001)
+    if ok:
+        assert sim.check_n_points(n) == n and type(sim.check_n_points(n)) is int
+    else:
+        with pytest.raises(ValueError, match=r"n_points must be an integer in \[11, 100001\]"):
+            sim.check_n_points(n)
+
+
 def test_simulation_steps_of_the_issue_case():
     """t_end = 1000 s with K_s = 79710: the 2 M step run of the issue, exactly at the limit."""
     s = Scenario(t_end=1000.0, K_s=79710.0, disturbance_time=1.0)

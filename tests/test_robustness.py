@@ -10,7 +10,7 @@ import twomass.robustness as rob
 from twomass import Scenario, simulate
 from twomass import _kernel as K
 from twomass.robustness import RobustnessMap, robustness_map
-from twomass.simulate import METRIC_NAMES, _params, _steps
+from twomass.simulate import METRIC_NAMES, check_steps, parameter_row
 
 
 def assert_cell_equals_simulate(m: RobustnessMap, obs: str, i: int, j: int, base: Scenario):
@@ -106,57 +106,52 @@ def test_pi_observer_and_sampled_controller():
             assert_cell_equals_simulate(m, obs, i, 1, base)
 
 
-def test_parameter_rows_equal_params_of_every_cell():
-    """The per-ratio shortcut builds exactly the rows simulate_batch would."""
-    base = BASES["err_Ks"].replace(K_s=400.0)            # refined internal grid, varying steps
+ROW_BASES = {
+    "err_JL": BASES["err_JM"].replace(sample_time=0.05, reference_path="ip"),
+    "err_JM": BASES["err_JL"],
+    "err_Ks": BASES["err_Ks"].replace(K_s=400.0),      # refined internal grid, varying steps
+}
+
+
+@pytest.mark.parametrize("axis", sorted(ROW_BASES))
+def test_parameter_rows_equal_the_full_row_of_every_cell(axis):
+    """The shortcut (one row per ratio, real plant and step count per cell) gives exactly the
+    rows simulate_batch builds from each cell's own Scenario (parameter_row, check_steps)."""
+    base = ROW_BASES[axis]
     ratios = np.geomspace(0.05, 20.0, 5)
     errors = np.linspace(-0.5, 0.5, 4)
-    P, valid, _ = rob._parameter_rows(base, ("fast", "slow", "pi"), "err_Ks", ratios, errors, 2001)
+    obs = ("fast", "slow", "pi")
+    P, valid, _ = rob._parameter_rows(base, obs, axis, ratios, errors, 2001)
     assert valid.all()
     steps = set()
     for i, e in enumerate(errors):
         for j, r in enumerate(ratios):
-            for k, obs in enumerate(("fast", "slow", "pi")):
-                s = base.replace(observer=obs, inertia_ratio=float(r), err_Ks=float(e))
-                n = _steps(s, 2001)
+            for k, o in enumerate(obs):
+                s = base.replace(observer=o, inertia_ratio=float(r), **{axis: float(e)})
+                n = check_steps(s, 2001)
                 steps.add(n)
-                np.testing.assert_array_equal(P[i, j, k], _params(s, n))
-    assert len(steps) > 1                                 # the step count did vary
+                full = parameter_row(s, n)
+                np.testing.assert_array_equal(P[i, j, k], full)
+                # the per-cell entries matter: the row at the base's own error is another row
+                assert not np.array_equal(full, parameter_row(base.replace(
+                    observer=o, inertia_ratio=float(r)), n))
+    if axis == "err_Ks":
+        assert len(steps) > 1                             # the step count did vary
 
 
-def test_shortcut_falls_back_when_params_depend_on_the_error(monkeypatch):
-    """A kernel parameter that depends on the swept error elsewhere is detected."""
-    def params(s, n):
-        p = _params(s, n)
-        p[K.P_BL] = s.backlash * (1.0 + s.err_JL)
-        return p
-
-    monkeypatch.setattr(rob, "_params", params)
-    base = Scenario()
-    ratios = np.geomspace(0.05, 20.0, 3)
-    errors = np.linspace(-0.5, 0.5, 5)
-    P, valid, _ = rob._parameter_rows(base, ("fast", "slow"), "err_JL", ratios, errors, 2001)
-    assert valid.all()
-    for i, e in enumerate(errors):
-        for j, r in enumerate(ratios):
-            for k, obs in enumerate(("fast", "slow")):
-                s = base.replace(observer=obs, inertia_ratio=float(r), err_JL=float(e))
-                np.testing.assert_array_equal(P[i, j, k], params(s, _steps(s, 2001)))
-
-
-
-def test_shortcut_is_taken_for_the_current_params(monkeypatch):
-    """No fallback today: far fewer full _params calls than cells (the speed depends on it)."""
+def test_shortcut_builds_one_row_per_ratio_and_observer(monkeypatch):
+    """parameter_row (design, observer) runs once per (ratio, observer), not per cell: the speed
+    of a map depends on it."""
     calls = []
 
-    def params(s, n):
+    def counted(s, n):
         calls.append(1)
-        return _params(s, n)
+        return parameter_row(s, n)
 
-    monkeypatch.setattr(rob, "_params", params)
+    monkeypatch.setattr(rob, "parameter_row", counted)
     robustness_map(Scenario(), n_ratio=4, n_error=10)
-    # templates 4 x 2 and the check rows 3 x 4 x 2; a fallback would add 80
-    assert len(calls) == 4 * 2 + 3 * 4 * 2
+    assert len(calls) == 4 * 2
+
 
 # ------------------------------------------------------------------ invalid ratios
 def test_slow_r_without_design_gives_invalid_cells_and_no_nan():

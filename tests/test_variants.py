@@ -31,7 +31,7 @@ from twomass.cli import main
 from twomass.design import slow_constants
 from twomass.loops import LOOP_NAMES, ClosedLoop
 from twomass.scenario import BOUNDS
-from twomass.simulate import _params
+from twomass.simulate import parameter_row
 
 SQ2, SQ5 = math.sqrt(2.0), math.sqrt(5.0)
 PLANTS = [(0.2, 1.0, 1.0), (1.0, 1.0, 1.0), (5.0, 3.0, 250.0), (0.05, 1e-3, 1e3), (20.0, 1e2, 0.1)]
@@ -344,9 +344,9 @@ def test_ip_with_zero_reference_is_pi():
 def test_kernel_parameter_slot():
     assert K.N_PARAMS == 19
     s = Scenario()
-    assert _params(s, 10)[K.P_SPW] == 1.0
-    assert _params(s.replace(reference_path="ip"), 10)[K.P_SPW] == 0.0
-    p, q = _params(s, 10), _params(s.replace(reference_path="ip"), 10)
+    assert parameter_row(s, 10)[K.P_SPW] == 1.0
+    assert parameter_row(s.replace(reference_path="ip"), 10)[K.P_SPW] == 0.0
+    p, q = parameter_row(s, 10), parameter_row(s.replace(reference_path="ip"), 10)
     assert [i for i in range(K.N_PARAMS) if p[i] != q[i]] == [K.P_SPW]
 
 

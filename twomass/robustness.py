@@ -24,7 +24,8 @@ import numpy as np
 from . import _kernel as K
 from ._validate import brief, check_finite
 from .scenario import BOUNDS, OBSERVERS, Scenario
-from .simulate import MAX_BATCH_RUNS, METRIC_NAMES, _check_n_points, _params, _steps
+from .simulate import (MAX_BATCH_RUNS, METRIC_NAMES, check_n_points, check_steps, parameter_row,
+                       set_real_plant)
 
 __all__ = ["RobustnessMap", "robustness_map", "ERROR_AXES", "RATIO_RANGE", "ERROR_RANGE",
            "MAX_RUNS"]
@@ -54,9 +55,6 @@ _THREAD_ROWS = 8
 #: Output samples per cell: half simulate()'s default (a 0.05 s grid on the 50 s case), which
 #: halves the kernel time; the kernel still subdivides to 1/4 rad of the fastest oscillation.
 MAP_N_POINTS = 1001
-
-# kernel columns that depend on the real plant (err_*) rather than on the nominal design
-_REAL_COLUMNS = (K.P_JM, K.P_JL, K.P_KS, K.P_NSTEP)
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,12 +210,10 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
 
     Notes
     -----
-    The kernel parameters are built once per (observer, ratio) by the
-    simulation's own ``_params`` and, per cell, only the real-plant entries
-    (J_M, J_L, K_s and the step count, from the cell's own :class:`Scenario`)
-    are replaced. For every (observer, ratio) this is checked against a full
-    ``_params`` of the first, middle and last error row; on any mismatch the
-    whole map falls back to a full ``_params`` per cell (slower, same result).
+    The kernel rows are built once per (observer, ratio) by
+    :func:`twomass.simulate.parameter_row`; per cell only the entries a model
+    error changes, the real plant (J_M, J_L, K_s) and the step count of the
+    cell's own :class:`Scenario`, are written (:func:`twomass.simulate.set_real_plant`).
     """
     if not isinstance(base, Scenario):
         raise ValueError(f"base must be a twomass.Scenario, got {type(base).__name__}")
@@ -226,7 +222,7 @@ def robustness_map(base: Scenario, *, error_axis: str = "err_JL", n_ratio: int =
     n_ratio = _check_n("n_ratio", n_ratio)
     n_error = _check_n("n_error", n_error)
     observers = _check_observers(observers)
-    n_points = _check_n_points(n_points)
+    n_points = check_n_points(n_points)
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be a callable or None, got {type(progress).__name__}")
     n_obs = len(observers)
@@ -302,56 +298,30 @@ def _check_observers(observers) -> tuple:
     return observers
 
 
-def _exact_row(s: Scenario, n_points: int) -> np.ndarray:
-    """The kernel row simulate(s, n_points=n_points) builds."""
-    return _params(s, _steps(s, n_points))
-
-
 def _parameter_rows(base, observers, axis, ratios, errors, n_points):
     """Kernel rows P (n_error, n_ratio, n_obs, N_PARAMS), the valid grid and its reasons."""
     n_e, n_r, n_o = errors.size, ratios.size, len(observers)
     P = np.zeros((n_e, n_r, n_o, K.N_PARAMS))
     valid = np.zeros((n_e, n_r), dtype=bool)
     reasons: dict[str, None] = {}
-    check_rows = sorted({0, n_e // 2, n_e - 1})
-    cells = {}                                    # (i, j) -> cell scenario (base observer)
-    exact = True
     for j, r in enumerate(ratios):
         try:
             s_j = base.replace(inertia_ratio=float(r))
-            # step count and real plant are per cell (below): 0 steps here is a placeholder
-            templates = [_params(s_j.replace(observer=o), 0) for o in observers]
+            # real plant and step count are the cell's (below): 0 steps here is a placeholder
+            rows = np.array([parameter_row(s_j.replace(observer=o), 0) for o in observers])
         except ValueError as exc:                 # e.g. slow_r admits no design at this ratio
             reasons[str(exc)] = None
             continue
         for i, e in enumerate(errors):
             try:
                 c = s_j.replace(**{axis: float(e)})
-                n_steps = _steps(c, n_points)
+                n_steps = check_steps(c, n_points)
             except ValueError as exc:             # e.g. too many steps for this real plant
                 reasons[str(exc)] = None
                 continue
-            real = c.real_plant()
             valid[i, j] = True
-            cells[i, j] = c
-            P[i, j] = templates
-            P[i, j, :, K.P_JM] = real.J_M
-            P[i, j, :, K.P_JL] = real.J_L
-            P[i, j, :, K.P_KS] = real.K_s
-            P[i, j, :, K.P_NSTEP] = n_steps
-        # the shortcut must reproduce _params exactly (guards against kernel parameters
-        # that depend on the swept error in other ways than through the real plant)
-        if exact:
-            for i in check_rows:
-                if valid[i, j] and any(
-                        not np.array_equal(P[i, j, k], _exact_row(cells[i, j].replace(observer=o), n_points))
-                        for k, o in enumerate(observers)):
-                    exact = False
-                    break
-    if not exact:
-        for (i, j), c in cells.items():
-            for k, o in enumerate(observers):
-                P[i, j, k] = _exact_row(c.replace(observer=o), n_points)
+            P[i, j] = rows
+            set_real_plant(P[i, j], c.real_plant(), n_steps)
     return P, valid, list(reasons)
 
 

@@ -57,9 +57,9 @@ def _limit_type(number_type):
 
 def _n_points(text: str) -> int:
     from ._validate import parse_integer
-    from .simulate import _check_n_points
+    from .simulate import check_n_points
 
-    return _check_n_points(parse_integer(text, "n_points"))
+    return check_n_points(parse_integer(text, "n_points"))
 
 
 def _csv_path(text: str) -> str:

@@ -32,10 +32,12 @@ import numpy as np
 
 from . import _kernel as K
 from .loops import design_observer, setpoint_weight
+from .plant import TwoMassPlant
 from .scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "simulation_steps", "compute_metrics",
-           "warmup", "METRIC_NAMES", "MAX_STEPS", "MAX_BATCH_RUNS", "MAX_BATCH_STEPS"]
+           "warmup", "check_steps", "check_n_points", "parameter_row", "set_real_plant",
+           "METRIC_NAMES", "MAX_STEPS", "MAX_BATCH_RUNS", "MAX_BATCH_STEPS", "N_POINTS_RANGE"]
 
 #: Keys of :attr:`SimResult.metrics`, in kernel order.
 METRIC_NAMES = ("overshoot", "settling_time", "dip", "recovery_time", "peak_torque",
@@ -43,6 +45,9 @@ METRIC_NAMES = ("overshoot", "settling_time", "dip", "recovery_time", "peak_torq
 
 #: Most internal integration steps one :func:`simulate` run may take.
 MAX_STEPS = 2_000_000
+
+#: Output samples of one run, [min, max] (``n_points`` of :func:`simulate`).
+N_POINTS_RANGE = (11, 100_001)
 
 #: Most scenarios one :func:`simulate_batch` may take (the robustness map's ``MAX_RUNS``).
 MAX_BATCH_RUNS = 40_000
@@ -94,16 +99,6 @@ def _step_count(scenario: Scenario, n_points: int) -> int:
     return (n_points - 1) * max(1, math.ceil(spacing * scenario.real_plant().omega_r / 0.25))
 
 
-def _steps(scenario: Scenario, n_points: int) -> int:
-    """:func:`_step_count`, or a ValueError above :data:`MAX_STEPS`."""
-    n = _step_count(scenario, n_points)
-    if n > MAX_STEPS:
-        raise ValueError(f"t_end = {scenario.t_end:g} s is too long for this plant "
-                         f"(omega_r = {scenario.real_plant().omega_r:.3g} rad/s): "
-                         f"{n} steps > {MAX_STEPS}")
-    return n
-
-
 def _check_scenario(scenario, name: str = "scenario") -> Scenario:
     if not isinstance(scenario, Scenario):
         raise ValueError(f"{name} must be a twomass.Scenario, got {type(scenario).__name__}")
@@ -153,34 +148,122 @@ def simulation_steps(scenario: Scenario, n_points: int = 2001) -> int:
     >>> simulation_steps(Scenario(K_s=1e6, t_end=1000.0, disturbance_time=1.0)) > MAX_STEPS
     True
     """
-    return _step_count(_check_scenario(scenario), _check_n_points(n_points))
+    return _step_count(_check_scenario(scenario), check_n_points(n_points))
 
 
-def _params(scenario: Scenario, n_steps: int) -> np.ndarray:
+def check_steps(scenario: Scenario, n_points: int = 2001) -> int:
+    """The internal steps :func:`simulate` takes, or the ValueError it raises for them.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case.
+    n_points : int, optional
+        Output samples from 0 to t_end (11 .. 100001).
+
+    Returns
+    -------
+    int
+        :func:`simulation_steps` of the same arguments, at most :data:`MAX_STEPS`.
+
+    Raises
+    ------
+    ValueError
+        On a bad argument, or when the count exceeds :data:`MAX_STEPS` (2 000 000): the
+        message gives t_end (s), the real plant's ω_r (rad/s) and the count.
+    """
+    n = _step_count(_check_scenario(scenario), check_n_points(n_points))
+    if n > MAX_STEPS:
+        raise ValueError(f"t_end = {scenario.t_end:g} s is too long for this plant "
+                         f"(omega_r = {scenario.real_plant().omega_r:.3g} rad/s): "
+                         f"{n} steps > {MAX_STEPS}")
+    return n
+
+
+def check_n_points(n_points) -> int:
+    """An output sample count as an int, or a ValueError naming ``n_points``.
+
+    Parameters
+    ----------
+    n_points : int
+        Output samples from 0 to t_end: an integer (not a bool or a float) in
+        :data:`N_POINTS_RANGE`, [11, 100001].
+
+    Returns
+    -------
+    int
+    """
+    lo, hi = N_POINTS_RANGE
+    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) \
+            or not lo <= n_points <= hi:
+        raise ValueError(f"n_points must be an integer in [{lo}, {hi}], got {n_points!r}")
+    return int(n_points)
+
+
+def parameter_row(scenario: Scenario, n_steps: int) -> np.ndarray:
+    """The kernel's parameter row of one run: everything :func:`simulate` integrates.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case.
+    n_steps : int
+        Internal integration steps over [0, t_end] (:func:`check_steps`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(N_PARAMS,)``; entry ``twomass._kernel.P_<name>`` is the quantity
+        ``twomass._kernel.PARAMETERS`` names: the real plant J_M, J_L (kg m^2), K_s
+        (N m/rad) (Fig. 3, nominal × (1 + err), written by :func:`set_real_plant`); the PI
+        gains Kp (N m s/rad), KI (N m/rad) of the nominal design (eqs. 25-26 fast; 42, 43
+        and 29 slow); the observer a, b, J_n (kg m^2), ω_o (rad/s) of
+        :func:`twomass.loops.design_observer` (eqs. 3, 6, 9 fast; 38-43 slow; the plain PI's
+        (1, 0) with ω_o at the fast cut-off ratio · nominal ω_r: its d̂ is computed and
+        recorded, not fed back); backlash b (rad), torque limit (N m, ``inf`` for none),
+        anti-windup (1 or 0), sample time (s, 0 continuous), reference step (rad/s), load
+        step (N m) and its time (s), t_end (s), ``n_steps`` and the set-point weight β
+        (1 PI, 0 I-P, :func:`twomass.loops.setpoint_weight`).
+
+    Notes
+    -----
+    The model errors (err_JM, err_JL, err_Ks) reach the row only through the entries
+    :func:`set_real_plant` writes (the step count follows the real ω_r): design and observer
+    are built on the nominal plant. Rows for many errors can therefore start from one row
+    per nominal case, as :func:`twomass.robustness_map` does.
+    """
     s = scenario
-    real = s.real_plant()
     design = s.design()
     obs = design_observer(design, s.fast_cutoff_ratio)
     # plain PI: the estimate is still computed (shown as d̂) at the fast cut-off, not fed back
     w_o = obs.omega_o if math.isfinite(obs.omega_o) else s.fast_cutoff_ratio * design.plant.omega_r
     p = np.empty(K.N_PARAMS)
-    p[K.P_JM], p[K.P_JL], p[K.P_KS] = real.J_M, real.J_L, real.K_s
     p[K.P_KP], p[K.P_KI] = design.Kp, design.KI
     p[K.P_A], p[K.P_B], p[K.P_JN], p[K.P_WO] = obs.input_gain, obs.feedback_gain, obs.J_n, w_o
     p[K.P_BL], p[K.P_LIM] = s.backlash, s.torque_limit
     p[K.P_AW] = 1.0 if s.anti_windup else 0.0
     p[K.P_TS] = s.sample_time
     p[K.P_REF], p[K.P_DIST], p[K.P_TD] = s.ref_step, s.disturbance_step, s.disturbance_time
-    p[K.P_TEND], p[K.P_NSTEP] = s.t_end, n_steps
+    p[K.P_TEND] = s.t_end
     p[K.P_SPW] = setpoint_weight(s.reference_path)
+    set_real_plant(p, s.real_plant(), n_steps)
     return p
 
 
-def _check_n_points(n_points) -> int:
-    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) \
-            or not 11 <= n_points <= 100_001:
-        raise ValueError(f"n_points must be an integer in [11, 100001], got {n_points!r}")
-    return int(n_points)
+def set_real_plant(rows: np.ndarray, plant: TwoMassPlant, n_steps: int) -> None:
+    """Write a real plant and its step count into parameter rows, in place.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray
+        Parameter rows of :func:`parameter_row`, shape ``(..., N_PARAMS)``.
+    plant : TwoMassPlant
+        The real plant: J_M, J_L (kg m^2) and K_s (N m/rad) of Fig. 3.
+    n_steps : int
+        Internal integration steps (:func:`check_steps` of the scenario of ``plant``).
+    """
+    rows[..., K.P_JM], rows[..., K.P_JL], rows[..., K.P_KS] = plant.J_M, plant.J_L, plant.K_s
+    rows[..., K.P_NSTEP] = n_steps
 
 
 def _metric_dict(values) -> dict:
@@ -211,10 +294,8 @@ def simulate(scenario: Scenario, *, n_points: int = 2001) -> SimResult:
         On a bad argument, or above :data:`MAX_STEPS` internal steps
         (:func:`simulation_steps` tells beforehand).
     """
-    _check_scenario(scenario)
-    n_points = _check_n_points(n_points)
-    n_steps = _steps(scenario, n_points)
-    p = _params(scenario, n_steps)
+    n_steps = check_steps(scenario, n_points)
+    p = parameter_row(scenario, n_steps)
     rec = np.empty((K.N_REC, n_steps + 1))
     diverged = float(K.simulate_one(p, rec))
     t_fine = np.linspace(0.0, scenario.t_end, n_steps + 1)
@@ -257,14 +338,14 @@ def simulate_batch(scenarios: Iterable[Scenario]) -> dict[str, np.ndarray]:
         :func:`simulation_steps`), both checked before anything runs.
     """
     scenarios = _take_batch(scenarios)
-    steps = [_steps(_check_scenario(s, f"scenarios[{i}]"), 2001) for i, s in enumerate(scenarios)]
+    steps = [check_steps(_check_scenario(s, f"scenarios[{i}]")) for i, s in enumerate(scenarios)]
     if sum(steps) > MAX_BATCH_STEPS:
         raise ValueError(f"simulate_batch takes at most MAX_BATCH_STEPS = {MAX_BATCH_STEPS} "
                          f"internal steps in all, got {sum(steps)} for {len(scenarios)} "
                          "scenarios (see simulation_steps): split the batch")
     P = np.empty((len(scenarios), K.N_PARAMS))
     for i, (s, n_steps) in enumerate(zip(scenarios, steps)):
-        P[i] = _params(s, n_steps)
+        P[i] = parameter_row(s, n_steps)
     out = np.empty((len(scenarios), K.N_METRICS))
     if len(scenarios):
         K.run_batch(P, out)
