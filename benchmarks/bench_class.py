@@ -46,10 +46,8 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from bench_load import THINK, _bounded, cluster_state  # noqa: E402
-from protocol_client import Session, find_models, page_time  # noqa: E402
+from bench_load import THINK, _bounded, cluster_state
+from protocol_client import Session, find_models, page_time
 
 #: a page that shows this did not take the link as given
 LINK_REFUSED = re.compile(r"Cannot compute this combination|In the link:")
@@ -159,7 +157,6 @@ def heaviest_query() -> tuple[str, int, int]:
 
     cap = sim.MAX_STEPS
     with contextlib.suppress(Exception):      # the app's budget, if it has one
-        sys.path.insert(0, str(ROOT / "app"))
         from twomass_app import state as app_state
         cap = min(cap, int(getattr(app_state, "MAX_RUN_STEPS", cap)))
     steps = getattr(sim, "simulation_steps", None) or (lambda s: sim._steps(s, 2001))

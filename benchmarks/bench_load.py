@@ -22,15 +22,14 @@ import os
 import random
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 import urllib.request
 from pathlib import Path
 
+from protocol_client import session_run
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from protocol_client import session_run  # noqa: E402
 
 TIMEOUT = 60.0
 #: mean pause between a session's changes (s): a student looks at the new plots first

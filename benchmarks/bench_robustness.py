@@ -20,17 +20,13 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import twomass as tm  # noqa: E402
-from twomass import _kernel as K  # noqa: E402
-from twomass import robustness as rob  # noqa: E402
+import twomass as tm
+from twomass import _kernel as K
+from twomass import robustness as rob
 
 
 def median_time(fn, repeat):

@@ -20,14 +20,11 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import twomass as tm  # noqa: E402
-from reference_model import make_rhs, reference  # noqa: E402
+import twomass as tm
+from reference_model import make_rhs, reference
 
 
 def median_time(fn, repeat):

@@ -1,4 +1,7 @@
-"""Shared fixtures: the dashboard package on sys.path, a live ``panel serve`` and headless Chromium.
+"""Shared fixtures and helpers: a live ``panel serve``, headless Chromium, polling waits.
+
+``twomass_app`` is an installed package (``pip install -e .``); benchmarks/ (the protocol
+client, the reference model) is on ``sys.path`` through pytest's ``pythonpath`` (pyproject).
 
 Browser tests use plain ``playwright.sync_api`` with the Debian chromium at
 /usr/bin/chromium (pytest-playwright's own browser lookup is not used: the
@@ -29,17 +32,15 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 SERVER_TIMEOUT = 60.0
 
 
-def _add_app_to_path() -> None:
-    app = str(Path(__file__).parents[1] / "app")
-    if app not in sys.path:
-        sys.path.insert(0, app)
-
-
-@pytest.fixture(scope="session")
-def app_on_path():
-    """Put /work/main/app on sys.path so that ``import twomass_app`` works."""
-    _add_app_to_path()
-    yield Path(__file__).parents[1] / "app"
+def wait_until(predicate, timeout: float, interval: float = 0.05):
+    """Call ``predicate()`` until it returns a truthy value or ``timeout`` seconds have passed;
+    returns its last value (falsy on a timeout: the caller's assertion says what was missing)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        result = predicate()
+        if result or time.monotonic() >= deadline:
+            return result
+        time.sleep(interval)
 
 
 def _free_port() -> int:
@@ -80,21 +81,19 @@ def serve_panel(target: str, path: str, prefix: str = "twomass_app_", args=()):
     with open(log_path, "wb") as log:
         proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
+    def answered():
+        if proc.poll() is not None:
+            pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
+        try:
+            with urllib.request.urlopen(f"{base}/{path}", timeout=10) as r:
+                return r.status == 200
+        except (urllib.error.URLError, ConnectionError, OSError):
+            return False
+
     try:
-        deadline = time.monotonic() + SERVER_TIMEOUT
-        while True:
-            if proc.poll() is not None:
-                pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
-            try:
-                with urllib.request.urlopen(f"{base}/{path}", timeout=10) as r:
-                    if r.status == 200:
-                        break
-            except (urllib.error.URLError, ConnectionError, OSError):
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"panel serve did not answer within {SERVER_TIMEOUT:g} s:\n"
-                            f"{log_path.read_text()}")
-            time.sleep(0.3)
+        if not wait_until(answered, SERVER_TIMEOUT, interval=0.3):
+            pytest.fail(f"panel serve did not answer within {SERVER_TIMEOUT:g} s:\n"
+                        f"{log_path.read_text()}")
         yield base, log_path
     finally:
         _stop(proc)

@@ -40,7 +40,7 @@ _COLUMN = """([name, col]) => Array.from(Bokeh.documents[0].get_model_by_name(na
 
 
 @pytest.fixture(scope="module")
-def query_keys(app_on_path):
+def query_keys():
     return importlib.import_module("twomass_app.state").QUERY_KEYS
 
 

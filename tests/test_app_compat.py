@@ -1,24 +1,91 @@
-"""One test per shim of twomass_app.compat: each fails if the private API it relies on changes.
+"""One test per shim of twomass_app.compat: each fails if the private API it relies on changes;
+and the pinned versions, and no private Panel/Bokeh API outside compat.
 
-The paint shim (BokehJS ``InlineStyleSheet._update``) is checked in the page by
+The browser-marked tests serve a small app (tests/apps/debounce_app.py) or load BokehJS alone in
+headless Chromium; that the dashboard installs the paint shim is checked in its page by
 ``test_app_browser.test_page_loads_clean_local_only_and_url_has_full_state``.
 """
+import ast
+import asyncio
+import json
+import logging
+import re
+import warnings
+from pathlib import Path
+
 import panel as pn
 import pytest
+from conftest import REPO_ROOT, serve_panel
+
+BOKEH_JS = Path(pn.__file__).parents[1] / "bokeh" / "server" / "static" / "js" / "bokeh.min.js"
 
 
 @pytest.fixture(scope="module")
-def compat(app_on_path):
+def compat():
     from twomass_app import compat
 
     return compat
 
 
-def test_skip_server_debounce_sets_panels_private_debounce(compat):
-    w = pn.widgets.FloatSlider(start=0, end=1, value=0.5)
-    assert w._debounce == 50                  # Panel's own default, the value the shim replaces
-    assert compat.skip_server_debounce(w) is w
-    assert w._debounce == compat.SERVER_DEBOUNCE_MS
+# -- pinned versions -------------------------------------------------------------------
+def test_pins_are_the_tested_constraints(compat):
+    pins = dict(re.findall(r"^(panel|bokeh)==(\S+)$",
+                           (REPO_ROOT / "constraints.txt").read_text(), re.MULTILINE))
+    assert pins == compat.PINNED
+
+
+def test_installed_panel_and_bokeh_are_the_pinned_versions(compat):
+    assert compat.version_mismatches() == {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert compat.check_versions() == {}
+
+
+def test_another_version_is_named_in_a_warning_and_the_log(compat, monkeypatch, caplog):
+    real = compat.metadata.version
+    monkeypatch.setattr(compat.metadata, "version",
+                        lambda name: "9.9.9" if name == "bokeh" else real(name))
+    with pytest.warns(compat.VersionWarning, match=r"bokeh 9\.9\.9 \(pinned 3\.9\.2\)"):
+        assert compat.check_versions() == {"bokeh": ("3.9.2", "9.9.9")}
+    assert any("tests/test_app_compat.py" in r.getMessage() for r in caplog.records
+               if r.name == "twomass.app" and r.levelno == logging.WARNING)
+
+
+# -- skip_server_debounce ----------------------------------------------------------------
+def _handled_delays(base):
+    """Server-side delay (ms) between a browser's value change arriving and the slider's watcher
+    running, five changes per slider of tests/apps/debounce_app.py, over the Bokeh protocol."""
+    from protocol_client import Session, find_models
+
+    async def go():
+        s = Session(f"{base}/debounce_app", source="handled", slider_title="Panel default")
+        await s.open()
+        delays = {}
+        try:
+            for title in ("Panel default", "through compat"):
+                (slider,) = find_models(s.doc, "Slider", title=title)
+                for k in range(5):
+                    await s.set_value(slider["id"], "value", round(0.1 + 0.1 * k, 2))
+                    data = json.loads(await s.wait_patch(s._marker.pattern, 30))
+                    entries = dict(data["events"][0]["data"]["entries"])
+                    assert entries["slider"] == [title]
+                    delays.setdefault(title, []).extend(entries["delay_ms"])
+        finally:
+            await s.close()
+        return delays
+    return asyncio.run(go())
+
+
+@pytest.mark.browser
+def test_skip_server_debounce_handles_a_browser_change_without_panels_wait(compat):
+    """Panel handles a browser's change 50 ms after it arrives (its debounce timer); a widget
+    through the shim is handled at once, on the event loop's next turn."""
+    with serve_panel("tests/apps/debounce_app.py", "debounce_app",
+                     prefix="twomass_debounce_") as (base, _):
+        delays = _handled_delays(base)
+    assert min(delays["Panel default"]) >= 49, delays            # the timer is never early
+    assert min(delays["through compat"]) < 25, delays            # no timer at all
+    assert sorted(delays["through compat"])[2] < min(delays["Panel default"]) - 25, delays
 
 
 def test_skip_server_debounce_says_where_to_look_when_the_api_is_gone(compat):
@@ -29,7 +96,7 @@ def test_skip_server_debounce_says_where_to_look_when_the_api_is_gone(compat):
         compat.skip_server_debounce(NoDebounce())
 
 
-def test_every_dashboard_control_skips_the_debounce(compat, app_on_path):
+def test_every_dashboard_control_skips_the_debounce(compat):
     from twomass_app.dashboard import Dashboard
 
     d = Dashboard()
@@ -37,20 +104,123 @@ def test_every_dashboard_control_skips_the_debounce(compat, app_on_path):
                for w in (getattr(c, "widget", None), getattr(c, "slider", None),
                          getattr(c, "auto", None), getattr(c, "off", None)) if w is not None]
     assert len(widgets) >= 23
-    assert all(w._debounce == compat.SERVER_DEBOUNCE_MS for w in widgets)
+    default = pn.widgets.FloatSlider()._debounce
+    assert default > 0 and all(w._debounce == 0 for w in widgets)
 
 
-def test_no_private_panel_or_bokehjs_api_outside_compat(app_on_path):
-    """The private names the shims use appear in compat.py only."""
-    from pathlib import Path
+# -- nothing private outside compat ---------------------------------------------------------
+def _private_names():
+    """Private attribute names of Panel's and Bokeh's classes and of a few of their objects
+    (instance attributes such as ``_models``), and of ``pn.state``, less the names param
+    defines (param's own API)."""
+    import inspect
 
-    app = Path(app_on_path)
-    for path in app.rglob("*.py"):
-        if path.name == "compat.py":
-            continue
+    import bokeh.document
+    import bokeh.models
+    import param
+    import panel.io
+    import panel.layout
+    import panel.pane
+    import panel.reactive
+    import panel.viewable
+    import panel.widgets
+
+    def private(obj):
+        return {a for a in dir(obj) if a.startswith("_") and not a.startswith("__")}
+
+    class View(pn.viewable.Viewer):
+        def __panel__(self):
+            return pn.Column()
+
+    names = set()
+    for obj in (pn.state, pn.widgets.FloatSlider(), pn.widgets.Select(options=["a"]),
+                pn.widgets.FileDownload(), pn.Tabs(), pn.Column(), pn.pane.HTML(""), View(),
+                bokeh.document.Document(), bokeh.models.ColumnDataSource()):
+        names |= private(obj)
+    for mod in (panel.io, panel.layout, panel.pane, panel.reactive, panel.viewable,
+                panel.widgets, bokeh.document, bokeh.models):
+        for obj in vars(mod).values():
+            if inspect.isclass(obj) and obj.__module__.startswith(("panel", "bokeh")):
+                names |= private(obj)
+    params = private(param.Parameterized) | private(param.Parameter)
+    for obj in vars(param).values():
+        if inspect.isclass(obj) and issubclass(obj, param.Parameter):
+            params |= private(obj)
+    return names - params
+
+
+def _private_uses(paths, private):
+    """``file:line: obj._name`` for each private Panel/Bokeh name used in ``paths``
+    (``self._name`` only counts where the file does not define ``_name`` itself), and each
+    private BokehJS name in a JS string."""
+    found = []
+    for path in paths:
         text = path.read_text()
-        for private in ("._debounce", "Bokeh.require(", "InlineStyleSheet"):
-            assert private not in text, (path, private)
+        tree = ast.parse(text)
+        own = {n.name for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef,
+                                                                ast.AsyncFunctionDef))}
+        own |= {t.attr for n in ast.walk(tree) if isinstance(n, (ast.Assign, ast.AugAssign,
+                                                                  ast.AnnAssign))
+                for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+                if isinstance(t, ast.Attribute)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and node.attr in private:
+                mine = isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")
+                if not (mine and node.attr in own):
+                    found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+        for js in ("Bokeh.require(", "InlineStyleSheet", "._update"):
+            if js in text:
+                found.append(f"{path.name}: {js}")
+    return found
+
+
+def test_no_private_panel_or_bokeh_api_outside_compat():
+    """The app (app/, compat.py aside) and the benchmarks use no private Panel/Bokeh name."""
+    private = _private_names()
+    assert {"_debounce", "_process_property_change", "_rename", "_models", "_clicks"} <= private
+    files = [p for p in sorted((REPO_ROOT / "app").rglob("*.py")) + sorted(
+        (REPO_ROOT / "benchmarks").glob("*.py")) if p.name != "compat.py"]
+    assert len(files) > 10
+    assert _private_uses(files, private) == []
+
+
+def test_the_private_api_check_reports_a_private_use(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("import panel as pn\ns = pn.widgets.FloatSlider()\ns._debounce = 0\n"
+                   "class V(pn.viewable.Viewer):\n    def f(self):\n        return self._models\n"
+                   "    def _mine(self):\n        return self._mine\n"
+                   "JS = 'Bokeh.require(\"core/dom\")'\n")
+    assert _private_uses([bad], _private_names() | {"_mine"}) == [
+        "bad.py:3: s._debounce", "bad.py:6: self._models", "bad.py: Bokeh.require("]
+
+
+# -- the paint shim (BokehJS) --------------------------------------------------------------
+_STYLE_WRITES = """() => {
+  const {InlineStyleSheet} = Bokeh.require("core/dom");
+  const sheet = new InlineStyleSheet(".a { color: red; }");
+  const seen = new MutationObserver(() => {});
+  seen.observe(sheet.el, {childList: true, characterData: true, subtree: true});
+  sheet.replace(".a { color: red; }");            // the same text: what most paints write
+  const same = seen.takeRecords().length;
+  sheet.replace(".a { color: blue; }");
+  const changed = seen.takeRecords().length;
+  return [same, changed, sheet.el.textContent];
+}"""
+
+
+@pytest.mark.browser
+def test_paint_shim_skips_only_style_rewrites_that_change_nothing(compat, browser):
+    page = browser.new_page()
+    warnings_ = []
+    page.on("console", lambda m: warnings_.append(m.text) if m.type == "warning" else None)
+    try:
+        page.add_script_tag(path=str(BOKEH_JS))
+        assert page.evaluate(_STYLE_WRITES) == [1, 1, ".a { color: blue; }"]   # BokehJS alone
+        page.evaluate(f"() => {{ {compat.PAINT_SHIMS_JS} }}")
+        assert page.evaluate(_STYLE_WRITES) == [0, 1, ".a { color: blue; }"]   # with the shim
+        assert not any("paint shim" in w for w in warnings_), warnings_
+    finally:
+        page.close()
 
 
 def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(compat):
@@ -94,8 +264,6 @@ def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(co
 
 
 def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
-    import logging
-
     compat.quiet_refused_client_values()
     compat.quiet_refused_client_values()                # once per process, however often called
     logger = logging.getLogger("bokeh.server.protocol_handler")

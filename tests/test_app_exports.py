@@ -27,17 +27,17 @@ pytestmark = pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 
 
 @pytest.fixture(scope="module")
-def ex(app_on_path):
+def ex():
     return importlib.import_module("twomass_app.exports")
 
 
 @pytest.fixture(scope="module")
-def state_mod(app_on_path):
+def state_mod():
     return importlib.import_module("twomass_app.state")
 
 
 @pytest.fixture(scope="module")
-def compute_mod(app_on_path):
+def compute_mod():
     return importlib.import_module("twomass_app.compute")
 
 

@@ -8,7 +8,7 @@ import twomass as tm
 
 
 @pytest.fixture()
-def dash(app_on_path):
+def dash():
     from twomass_app.dashboard import Dashboard
 
     return Dashboard()

@@ -79,20 +79,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import bokeh.models as bm
+import bokeh.plotting  # noqa: F401 - registers Figure (class lookup by name)
+import panel.models  # noqa: F401 - registers Panel's Bokeh models (class lookup by name)
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "benchmarks", ROOT / "tests", ROOT / "app"):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
-
-import bokeh.models as bm  # noqa: E402
-import bokeh.plotting  # noqa: E402,F401 - registers Figure (class lookup by name)
-import panel.models  # noqa: E402,F401 - registers Panel's Bokeh models (class lookup by name)
-from bokeh.model import Model  # noqa: E402
-from conftest import serve_panel  # noqa: E402
-from protocol_client import Session, _find  # noqa: E402
-from test_app_protocol import INF, NAN, NINF, _run  # noqa: E402
+from bokeh.model import Model
+from conftest import serve_panel
+from protocol_client import Session, _find
+from test_app_protocol import INF, NAN, NINF, _run
 
 pytestmark = pytest.mark.browser     # needs a served app (no browser, but the same kind of fixture)
 

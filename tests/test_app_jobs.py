@@ -8,20 +8,16 @@ from __future__ import annotations
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "app"))
-from twomass_app.jobs import Busy, Latest, MapJob, MapQueue  # noqa: E402
+from twomass_app.jobs import Busy, Latest, MapJob, MapQueue
 
 
 class Loop:
     """A document whose next-tick callbacks wait in a list until :meth:`run` (the loop thread)."""
 
     def __init__(self):
-        self.calls, self.lock = [], threading.Lock()
+        self.calls, self.lock = [], threading.Condition()
         self.closed = False
 
     def add_callback(self, fn):       # the IOLoop's thread-safe entry: straight to the document
@@ -32,14 +28,12 @@ class Loop:
             raise RuntimeError("document destroyed")
         with self.lock:
             self.calls.append(fn)
+            self.lock.notify_all()
 
     def run(self, timeout=10.0):
         """Run callbacks (waiting up to ``timeout`` for the first one); returns how many ran."""
-        import time
-
-        deadline = time.monotonic() + timeout
-        while not self.calls and time.monotonic() < deadline:
-            time.sleep(0.005)
+        with self.lock:
+            self.lock.wait_for(lambda: self.calls, timeout)
         n = 0
         while True:
             with self.lock:

@@ -14,7 +14,7 @@ import twomass as tm
 
 
 @pytest.fixture(scope="module")
-def rv(app_on_path):
+def rv():
     from twomass_app import robustness_view
     return robustness_view
 

@@ -15,16 +15,11 @@ import html
 import json
 import math
 import re
-import sys
 import threading
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from protocol_client import Session, _find  # noqa: E402
+from protocol_client import Session, _find
 
 pytestmark = pytest.mark.browser     # needs a served app (no browser, but the same fixture)
 

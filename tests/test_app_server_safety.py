@@ -10,20 +10,14 @@ import asyncio
 import html
 import json
 import re
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-sys.path.insert(0, str(ROOT / "tests"))
-
-from conftest import serve_panel  # noqa: E402
-from protocol_client import _find  # noqa: E402
-from test_app_protocol import Client, _run  # noqa: E402
+from conftest import serve_panel, wait_until
+from protocol_client import _find
+from test_app_protocol import Client, _run
 
 pytestmark = pytest.mark.browser
 

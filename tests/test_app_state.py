@@ -22,19 +22,19 @@ from twomass.scenario import BOUNDS
 pytestmark = pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 
 
-# -- modules (the app folder goes on sys.path through the conftest fixture) -------------
+# -- modules ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def state_mod(app_on_path):
+def state_mod():
     return importlib.import_module("twomass_app.state")
 
 
 @pytest.fixture(scope="module")
-def dash_mod(app_on_path):
+def dash_mod():
     return importlib.import_module("twomass_app.dashboard")
 
 
 @pytest.fixture(scope="module")
-def compute_mod(app_on_path):
+def compute_mod():
     return importlib.import_module("twomass_app.compute")
 
 

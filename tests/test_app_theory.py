@@ -27,7 +27,7 @@ TIMEOUT_MS = 60_000
 
 
 @pytest.fixture(scope="module")
-def th(app_on_path):
+def th():
     return importlib.import_module("twomass_app.theory")
 
 
@@ -124,8 +124,11 @@ def test_cited_equation_numbers_exist_in_the_paper(th):
 
 
 def test_errata_are_read_from_docs_at_run_time(th, tmp_path):
-    assert th.ERRATA_PATH == REPO_ROOT / "docs" / "errata.md"
-    assert th.errata_markdown() == th.ERRATA_PATH.read_text(encoding="utf-8")
+    """The package's errata.md is docs/errata.md in the checkout (a symlink: an edit of
+    docs/errata.md shows in the tab); the wheel's copy: tests/test_packaging.py."""
+    docs = REPO_ROOT / "docs" / "errata.md"
+    assert Path(str(th.ERRATA)).resolve() == docs
+    assert th.errata_markdown() == docs.read_text(encoding="utf-8")
     f = tmp_path / "e.md"
     f.write_text("# Errata\n| a | b |\n|---|---|\n| 1 | 2 |\n", encoding="utf-8")
     assert th.errata_markdown(f).startswith("# Errata")
@@ -141,7 +144,8 @@ def test_theory_panel_builds_with_the_errata_and_table(th):
     objs = [o.object for o in panel.objects if isinstance(o.object, str)]
     joined = "\n".join(objs)
     assert "theory-values" in joined
-    first_row = next(ln for ln in th.ERRATA_PATH.read_text().splitlines() if ln.startswith("| eq"))
+    errata = (REPO_ROOT / "docs" / "errata.md").read_text(encoding="utf-8")
+    first_row = next(ln for ln in errata.splitlines() if ln.startswith("| eq"))
     assert first_row in joined                                # rendered from the file
     math_panes = [o for o in panel.objects if isinstance(o, pn.pane.HTML)
                   and not isinstance(o, pn.pane.Markdown) and "$$" in o.object]

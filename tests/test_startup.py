@@ -23,7 +23,7 @@ APP = Path(__file__).resolve().parents[1] / "app"
 
 
 @pytest.fixture()
-def startup(app_on_path, monkeypatch):
+def startup(monkeypatch):
     mod = importlib.import_module("twomass_app.startup")
     monkeypatch.setattr(mod, "_layer", None)     # as in a fresh process
     return mod
@@ -74,9 +74,8 @@ def test_a_failing_parallel_call_is_a_warning_not_an_error(startup, caplog, monk
 
 
 def test_workqueue_is_logged_with_a_warning_in_a_real_process():
-    script = textwrap.dedent(f"""
-        import logging, sys
-        sys.path.insert(0, {str(APP)!r})
+    script = textwrap.dedent("""
+        import logging
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s %(message)s")
         from twomass_app.startup import log_threading_layer
         print(log_threading_layer(), log_threading_layer())

@@ -1,17 +1,18 @@
 """Every use of a private Panel or BokehJS API, in one place, for the pinned versions.
 
-Pinned in ``constraints.txt``: panel 1.9.4, bokeh 3.9.2. Each shim has a test
-(``tests/test_app_compat.py``, and the browser test of the paint shim) that fails when the
-private API it relies on changes, so that an upgrade shows here and nowhere else.
+:data:`PINNED` holds the versions the shims are written and tested for (the same pins as
+``constraints.txt``); :func:`check_versions` warns at import when the installed panel or bokeh
+differs. Each shim has a test (``tests/test_app_compat.py``) that fails when the private API it
+relies on changes, so that an upgrade shows here and nowhere else.
 
-- :func:`skip_server_debounce` sets ``Syncable._debounce`` (Panel waits 50 ms before it
-  handles a change from the browser; an update costs ~5 ms here, so the dashboard handles it
-  at once: key press -> painted 134 -> 98 ms when measured);
-- :func:`guard_client_changes` wraps ``Widget._process_property_change`` (and ``_rename``, to
-  send refused properties back): a value from the browser that Panel cannot map (a Select
-  value not in its options, a radio or tab index out of range, a 401-digit integer) raised
-  inside Panel and was logged as a traceback, a property no browser sends (``disabled``, a
-  slider's ``start``) was taken; both are now dropped, reported, and sent back;
+- :func:`skip_server_debounce` sets ``Syncable._debounce``: Panel waits 50 ms before it
+  handles a change from the browser; the dashboard handles it at once (key-press latency:
+  benchmarks/RESULTS.md);
+- :func:`guard_client_changes` wraps ``Widget._process_property_change`` (and reads
+  ``_rename``, to send refused properties back): a value from the browser that Panel cannot
+  map (a Select value not in its options, a radio or tab index out of range, a 401-digit
+  integer) raised inside Panel and was logged as a traceback, a property no browser sends
+  (``disabled``, a slider's ``start``) was taken; both are now dropped, reported, and sent back;
 - :func:`quiet_refused_client_values` turns Bokeh's traceback for a client value that fails
   Bokeh's own property validation (a string for a slider's value) into one log line (it
   depends on the text of Bokeh's log record);
@@ -21,13 +22,53 @@ private API it relies on changes, so that an upgrade shows here and nowhere else
 from __future__ import annotations
 
 import logging
+import warnings
+from importlib import metadata
 from typing import Callable
+
+#: The versions of panel and bokeh whose private API the shims below use (constraints.txt).
+PINNED = {"panel": "1.9.4", "bokeh": "3.9.2"}
+
+
+class VersionWarning(RuntimeWarning):
+    """The installed panel or bokeh is not the version the shims were written for."""
+
+
+def version_mismatches() -> dict[str, tuple[str, str]]:
+    """``{package: (pinned, installed)}`` for each of :data:`PINNED` installed at another
+    version ("not installed" if it is missing); empty when all match."""
+    out = {}
+    for name, pinned in PINNED.items():
+        try:
+            installed = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            installed = "not installed"
+        if installed != pinned:
+            out[name] = (pinned, installed)
+    return out
+
+
+def check_versions() -> dict[str, tuple[str, str]]:
+    """Warn (a :class:`VersionWarning` and a log line) when panel or bokeh is not the pinned
+    version; returns :func:`version_mismatches`. Run at import."""
+    bad = version_mismatches()
+    if bad:
+        found = ", ".join(f"{name} {installed} (pinned {pinned})"
+                          for name, (pinned, installed) in bad.items())
+        msg = (f"twomass_app.compat uses private panel/bokeh API of the pinned versions; "
+               f"installed: {found}. Run tests/test_app_compat.py: a shim may no longer work.")
+        logging.getLogger("twomass.app").warning(msg)
+        warnings.warn(msg, VersionWarning, stacklevel=2)
+    return bad
+
+
+check_versions()
 
 #: ms Panel waits before handling a widget change from the browser (Panel's default: 50).
 SERVER_DEBOUNCE_MS = 0
 
 
-def skip_server_debounce(widget):
+def skip_server_debounce(widget, ms: int = SERVER_DEBOUNCE_MS):
     """Handle this widget's browser changes at once (Panel's private ``_debounce``).
 
     Changes that arrive while one is being handled are still merged by Panel.
@@ -35,6 +76,8 @@ def skip_server_debounce(widget):
     Parameters
     ----------
     widget : panel.widgets.Widget
+    ms : int
+        The wait instead of Panel's 50 ms (``benchmarks/trivial_app.py`` takes it from its link).
 
     Returns
     -------
@@ -42,13 +85,15 @@ def skip_server_debounce(widget):
     """
     if not hasattr(widget, "_debounce"):
         raise AttributeError("panel.reactive.Syncable._debounce is gone: see twomass_app.compat")
-    widget._debounce = SERVER_DEBOUNCE_MS
+    widget._debounce = int(ms)
     return widget
 
 
 #: The widget properties a browser sends for the widgets of this app; a change of any other
 #: (``disabled``, a slider's ``start``/``end``, ``options``...) comes from a tampered client.
 CLIENT_PROPERTIES = frozenset({"value", "value_throttled", "active", "filename", "mime_type"})
+#: The properties ``check`` sees (a widget's value as Panel mapped it).
+_CHECKED = ("value", "value_throttled")
 #: Errors Panel raises while it maps a client value it cannot take (an index out of range, a
 #: Select value not in its options, a 401-digit integer, a file that is not base64).
 _MAPPING_ERRORS = (ValueError, IndexError, KeyError, TypeError, OverflowError)
@@ -89,7 +134,8 @@ def _bad_change(widget, msg: dict):
     return None
 
 
-def guard_client_changes(widget, on_refused: Callable[[str, object], None]):
+def guard_client_changes(widget, on_refused: Callable[[str, object], None],
+                         check: Callable[[object], object] | None = None):
     """Refuse, without raising, a browser change this widget cannot take; send it back.
 
     Wraps Panel's private ``Widget._process_property_change`` (or ``Tabs``'): a property no
@@ -101,6 +147,11 @@ def guard_client_changes(widget, on_refused: Callable[[str, object], None]):
     ----------
     widget : panel.widgets.Widget or panel.layout.Tabs
     on_refused : callable
+    check : callable, optional
+        ``check(value) -> value`` for the widget's ``value`` (and ``value_throttled``) as Panel
+        mapped it: returns the value to take (e.g. without the float noise of slider steps) or
+        raises ``ValueError`` to refuse it; ``on_refused(property, raw, reason)`` is then called
+        with the error's text as a third argument.
 
     Returns
     -------
@@ -112,9 +163,17 @@ def guard_client_changes(widget, on_refused: Callable[[str, object], None]):
         bad = _bad_change(widget, msg)
         if bad is None:
             try:
-                return original(msg)
+                mapped = original(msg)
             except _MAPPING_ERRORS:
                 bad = next(iter(msg.items()))
+            else:
+                try:
+                    return {k: check(v) if check is not None and k in _CHECKED else v
+                            for k, v in mapped.items()}
+                except ValueError as exc:    # the check's reason goes with the refusal
+                    on_refused(*next(iter(msg.items())), str(exc))
+                    _resend(widget, msg)
+                    return {}
         on_refused(*bad)
         _resend(widget, msg)
         return {}
@@ -186,3 +245,14 @@ try {
   console.warn("twomass: BokehJS paint shim not applied", e);
 }
 """
+
+
+def client_change(widget, **props) -> None:
+    """Handle ``props`` as Panel handles a change message from a browser.
+
+    Calls Panel's private ``Syncable._process_events`` (which goes through
+    ``_process_property_change``, so through :func:`guard_client_changes`): for tests and
+    scripts that play a client without a websocket. ``props`` are Bokeh property names
+    (``value``, ``active``).
+    """
+    widget._process_events(props)

@@ -8,24 +8,27 @@ served by the Panel server from ``/static/js`` (no CDN, no web fonts). The app m
 explicitly with ``pn.extension('mathjax')``.
 
 :func:`paper_values` is the table of printed values versus values computed live by
-twomass; the errata are read from ``docs/errata.md`` at run time (single source).
+twomass; the errata are ``docs/errata.md`` (single source), read at run time as the package's
+``errata.md`` (a symlink to it in the checkout, a copy of it in a built wheel).
 """
 from __future__ import annotations
 
 import html
 import math
 import re
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 import twomass as tm
 
-__all__ = ["ERRATA_PATH", "SECTIONS", "errata_markdown", "paper_values", "theory_panel",
+__all__ = ["ERRATA", "SECTIONS", "errata_markdown", "paper_values", "theory_panel",
            "values_table_html"]
 
-#: docs/errata.md of the repository (app/twomass_app/theory.py -> ../../docs/errata.md).
-ERRATA_PATH = Path(__file__).resolve().parents[2] / "docs" / "errata.md"
+#: docs/errata.md as package data: app/twomass_app/errata.md -> ../../docs/errata.md (pyproject's
+#: package-data puts the file's text in the wheel).
+ERRATA = resources.files(__package__) / "errata.md"
 REL_TOL = 1e-12
 SQ2, SQ5 = math.sqrt(2.0), math.sqrt(5.0)
 
@@ -162,9 +165,9 @@ def values_table_html(rows: list[dict]) -> str:
 
 
 def errata_markdown(path: Path | None = None) -> str:
-    """docs/errata.md as it is now (or a notice if the file is not there, e.g. in an image
-    built without docs/)."""
-    path = ERRATA_PATH if path is None else Path(path)
+    """docs/errata.md as it is now (or a notice if the file cannot be read, e.g. a checkout
+    without symlinks)."""
+    path = ERRATA if path is None else Path(path)
     try:
         return path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -4,7 +4,7 @@ Written from the model statement (issue 3 / twomass.simulate docstring), not fro
 kernel: the states are ω_M, ω_L, θ, x_I, z and every nonlinearity is evaluated directly.
 The controller is PI, u = Kp (ω_ref - ω_M) + KI x_I, or, for ``reference_path == "ip"``,
 I-P, u = KI x_I - Kp ω_M (x_I' = ω_ref - ω_M either way).
-Used by the accuracy tests and by benchmarks/bench_sim.py.
+Used by benchmarks/bench_sim.py and by the accuracy tests (pytest puts benchmarks/ on sys.path).
 """
 from __future__ import annotations
 
