@@ -341,8 +341,58 @@ def test_ip_with_zero_reference_is_pi():
     np.testing.assert_array_equal(a.T_M, b.T_M)
 
 
+def _kernel_values(s: Scenario, n_steps: int) -> dict:
+    """What each kernel parameter should hold for s, from the design's own quantities."""
+    real, nominal, d = s.real_plant(), s.nominal_plant(), s.design()
+    fast_wo = s.fast_cutoff_ratio * nominal.omega_r                  # eq. (3)
+    if s.observer == "fast":
+        a, b, Jn, wo = d.K, 1.0 - d.K, nominal.J_M, fast_wo           # eqs. (6), (9)
+    elif s.observer == "slow":
+        a, b, Jn, wo = 1.0, 1.0, d.r * nominal.J_M, d.omega_o         # eqs. (38), (39)
+    else:                                  # plain PI: d̂ computed at the fast cut-off, b = 0
+        a, b, Jn, wo = 1.0, 0.0, nominal.J_M, fast_wo
+    return {"JM": real.J_M, "JL": real.J_L, "KS": real.K_s, "KP": d.Kp, "KI": d.KI,
+            "A": a, "B": b, "JN": Jn, "WO": wo, "BL": s.backlash, "LIM": s.torque_limit,
+            "AW": 1.0 if s.anti_windup else 0.0, "TS": s.sample_time, "REF": s.ref_step,
+            "DIST": s.disturbance_step, "TD": s.disturbance_time, "TEND": s.t_end,
+            "NSTEP": n_steps, "SPW": {"pi": 1.0, "ip": 0.0}[s.reference_path]}
+
+
+@pytest.mark.parametrize("s", [
+    Scenario(),
+    Scenario(observer="slow", inertia_ratio=0.3, J_total=2.0, K_s=5.0, err_JM=-0.2, err_JL=0.3,
+             err_Ks=0.1, backlash=0.05, torque_limit=1.5, anti_windup=True, sample_time=0.02,
+             ref_step=2.0, disturbance_step=-0.5, disturbance_time=30.0, t_end=60.0,
+             reference_path="ip", slow_r=0.8),
+    Scenario(observer="pi", inertia_ratio=4.0, fast_cutoff_ratio=8.0, torque_limit=math.inf),
+    Scenario(observer="fast", inertia_ratio=0.2, err_JL=-0.4, fast_H=5 ** 0.5),
+], ids=["default", "slow-everything", "pi", "fast-H"])
+def test_parameter_row_holds_what_each_name_says(s):
+    row = parameter_row(s, 1234)
+    assert row.shape == (K.N_PARAMS,)
+    want = _kernel_values(s, 1234)
+    assert {name for name, _, _ in K.PARAMETERS} == set(want)
+    for name, value in want.items():
+        assert row[getattr(K, "P_" + name)] == approx(value, rel=1e-14), name
+
+
+@pytest.mark.parametrize("table, prefix, total", [(K.PARAMETERS, "P_", "N_PARAMS"),
+                                                  (K.WORKSPACE, "W_", "N_W"),
+                                                  (K.INT_WORKSPACE, "I_", "N_I")])
+def test_kernel_layouts_tile_their_arrays(table, prefix, total):
+    """Every array slot belongs to exactly one named block, and the blocks fill the array."""
+    n = getattr(K, total)
+    assert type(n) is int and n == sum(length for _, length, _ in table)
+    owners = np.zeros(n, dtype=int)
+    for name, length, _ in table:
+        start = getattr(K, prefix + name)
+        assert type(start) is int and length >= 1, name
+        owners[start:start + length] += 1
+    assert np.all(owners == 1)
+    assert len({name for name, _, _ in table}) == len(table)
+
+
 def test_kernel_parameter_slot():
-    assert K.N_PARAMS == 19
     s = Scenario()
     assert parameter_row(s, 10)[K.P_SPW] == 1.0
     assert parameter_row(s.replace(reference_path="ip"), 10)[K.P_SPW] == 0.0

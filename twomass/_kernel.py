@@ -24,10 +24,77 @@ import threading
 import numpy as np
 from numba import njit, parallel_chunksize, prange
 
-# parameter vector layout (P_SPW: set-point weight β of the proportional term, 1 = PI, 0 = I-P)
-P_JM, P_JL, P_KS, P_KP, P_KI, P_A, P_B, P_JN, P_WO, P_BL, P_LIM, P_AW, P_TS, P_REF, P_DIST, \
-    P_TD, P_TEND, P_NSTEP, P_SPW = range(19)
-N_PARAMS = 19
+# Flat array layouts, each one table of (name, length, content) blocks laid end to end:
+# _layout turns a table into module constants <prefix><name> = offset and <total> = length,
+# which numba reads as compile-time integers like any other module global.
+
+#: The parameter row of one run (:func:`twomass.simulate.parameter_row` fills it): ``P_<name>``
+#: indexes each entry, ``N_PARAMS`` is the row's length.
+PARAMETERS = (
+    ("JM", 1, "real motor inertia J_M (kg m^2)"),
+    ("JL", 1, "real load inertia J_L (kg m^2)"),
+    ("KS", 1, "real shaft stiffness K_s (N m/rad)"),
+    ("KP", 1, "PI proportional gain Kp (N m s/rad)"),
+    ("KI", 1, "PI integral gain KI (N m/rad)"),
+    ("A", 1, "observer input gain a: T_cmd = a u + b d̂"),
+    ("B", 1, "observer feedback gain b"),
+    ("JN", 1, "observer inertia J_n (kg m^2)"),
+    ("WO", 1, "observer cut-off ω_o (rad/s)"),
+    ("BL", 1, "backlash: dead-zone half-width of θ (rad)"),
+    ("LIM", 1, "motor torque limit (N m), inf for none"),
+    ("AW", 1, "anti-windup: 1 on, 0 off"),
+    ("TS", 1, "controller sample time (s), 0 continuous"),
+    ("REF", 1, "speed reference step at t = 0 (rad/s)"),
+    ("DIST", 1, "load torque step (N m)"),
+    ("TD", 1, "load step time (s)"),
+    ("TEND", 1, "simulated time t_end (s)"),
+    ("NSTEP", 1, "internal steps over [0, t_end]"),
+    ("SPW", 1, "set-point weight β of the proportional term: 1 PI, 0 I-P"),
+)
+
+#: The float workspace of one run (one array argument keeps numba's per-call overhead low):
+#: ``W_<name>`` is each block's offset, ``N_W`` the length.
+WORKSPACE = (
+    ("X", 5, "state [ω_M, ω_L, θ, x_I, z]"),
+    ("X1", 5, "_advance: state at the end of the interval"),
+    ("XM", 5, "_advance: state at a trial time (event location)"),
+    ("Y", 5, "_flow: running state"),
+    ("Z", 5, "_flow: next state / series term"),
+    ("C", 5, "affine term c of the current mode"),
+    ("T", 5, "_flow: series scratch"),
+    ("F0", 4, "switching functions φ_k at X"),
+    ("D0", 4, "their rates at X"),
+    ("F1", 4, "φ_k at X1"),
+    ("D1", 4, "rates at X1"),
+    ("FM", 4, "φ_k at XM"),
+    ("DM", 4, "rates at XM"),
+    ("KEY", 4, "(dz, sat, T_L, T_hold) that C was built for"),
+)
+
+#: The int workspace: mode, step tables built?, their depth J; ``I_<name>``, ``N_I``.
+INT_WORKSPACE = (
+    ("DZ", 1, "dead-zone side -1, 0, +1"),
+    ("SAT", 1, "limiter side -1, 0, +1"),
+    ("HELD", 1, "1: sampled controller, torque held"),
+    ("TAB", 4, "1 once the step table of A4[k] is built"),
+    ("J", 4, "depth J of step table k"),
+)
+
+
+def _layout(prefix: str, table, total: str) -> dict:
+    """``{prefix + name: offset}`` of the table's blocks laid end to end, and ``{total: length}``."""
+    names, offset = {}, 0
+    for name, length, _ in table:
+        names[prefix + name] = offset
+        offset += length
+    names[total] = offset
+    return names
+
+
+globals().update(_layout("P_", PARAMETERS, "N_PARAMS"))
+globals().update(_layout("W_", WORKSPACE, "N_W"))
+globals().update(_layout("I_", INT_WORKSPACE, "N_I"))
+
 N_LEVELS = 60          # levels of the binary step table
 N_METRICS = 8
 N_REC = 8              # recorded channels: ω_M, ω_L, T_M, T_s, d̂, T_L, θ, T_cmd
@@ -46,15 +113,6 @@ def _can_cache() -> bool:
 
 
 _cache = dict(cache=_can_cache(), nogil=True, fastmath=False)
-
-# flat float workspace (one array argument keeps numba's per-call overhead low)
-W_X, W_X1, W_XM, W_Y, W_Z, W_C, W_T = 0, 5, 10, 15, 20, 25, 30
-W_F0, W_D0, W_F1, W_D1, W_FM, W_DM = 35, 39, 43, 47, 51, 55
-W_KEY = 59
-N_W = 63
-# int workspace: mode (dz, sat, held), step tables built?, their depth J
-I_DZ, I_SAT, I_HELD, I_TAB, I_J = 0, 1, 2, 3, 7
-N_I = 11
 
 
 @njit(**_cache)
