@@ -268,10 +268,10 @@ def test_torque_limited_loop_never_diverges(s):
     assert r.diverged_at == math.inf
 
 
-# Two switching functions changing sign in the same internal step: _advance refines only the
-# first bracketed one (the dead zone has the lower index; `hi >= best_t` is tested before the
-# root of the next one is located), the limiter crossing that came first is lost, and since
-# events are only ever ≤0 → >0 transitions the limiter mode is never corrected.
+# Two switching functions changing sign in the same internal step. _advance once refined only
+# the first bracketed one (the dead zone has the lower index), so the limiter crossing that came
+# first was lost, and since events are only ever ≤0 → >0 transitions the limiter mode was never
+# corrected; it now locates every bracketed root and takes the earliest (0c92cc5).
 MISSED_SWITCH = [
     # stuck at T_M = +1.2 from t = 1.2012 s on (T_cmd leaves the limit at 1.2012 s, the shaft
     # enters the backlash at 1.2075 s, both inside the step [1.2, 1.225])
@@ -367,7 +367,7 @@ def test_sampled_converges_to_continuous(observer):
 
 # ref_step = 0 makes e_0 = T_0 = 0, so the very first sample does not change x_I or z:
 # these cases test the hold, PI, observer and load-step logic independently of how the
-# first sample is treated (see the xfail test below).
+# first sample is treated (test_sampled_first_sample_updates_states checks that one).
 SAMPLED_CASES = [
     dict(),
     dict(disturbance_time=25.013),                      # load step between samples

@@ -1,18 +1,21 @@
 """The simulation's ``stable`` flag against the poles of the real linear closed loop.
 
-The flag (twomass.compute_metrics) is a time-domain heuristic on the last 2 × 10 % of the
-run (W = 5 s windows of the 50 s default): divergence, a peak-to-peak range in the last
-window that is not below 90 % of the window before, or a large mean error.  It therefore
-agrees with ``Scenario.loop().stable`` only away from the stability boundary:
+The flag (twomass.compute_metrics, ``metrics`` in twomass/_kernel.py) is a time-domain
+heuristic on the last two windows of the run, W = min(20 % of the run, half the time after the
+load step) = 10 s for the 50 s default: divergence, an RMS deviation over the last window that
+is not below 90 % of the window before (or, at the torque limit, over the last two half
+windows), or a large mean error.  It therefore agrees with ``Scenario.loop().stable`` only away
+from the stability boundary:
 
-* band: a linearly stable mode with decay rate σ keeps e^{-σW} >= 0.9 of its range over one
-  window when σ <= ln(1/0.9)/W = 0.021 1/s, and a mildly unstable mode needs a few time
+* band: a linearly stable mode with decay rate σ keeps e^{-σW} >= 0.9 of its RMS over one
+  window when σ <= ln(1/0.9)/W = 0.011 1/s, and a mildly unstable mode needs a few time
   constants to dominate — the comparison is made only where the largest real part of the
   poles satisfies |max Re p| > 0.05 1/s (BAND);
-* slow oscillations: a range over a window shorter than half a period depends on the phase
-  of the oscillation, so a decaying oscillation with |Im p| < π/W can look sustained.  Such
-  loops (a pole with Re p > -0.2 and 0 < |Im p| < π/W) are excluded from the equality and
-  collected in a separate (xfail) test.
+* slow oscillations: the RMS over a window shorter than one period depends on the phase of
+  the oscillation, so a decaying oscillation with a period over W (0 < |Im p| < 2π/W) that
+  decays by less than e^{-2} per window (Re p > -0.2 1/s) can look sustained.  Such loops are
+  left out of the equality (several of the grid's are flagged unstable);
+  ``test_slow_decaying_oscillation_flagged_stable`` pins one that is flagged right.
 """
 from __future__ import annotations
 
@@ -25,7 +28,7 @@ import pytest
 from twomass import Scenario, simulate, simulate_batch
 
 BAND = 0.05                 # |max Re p| must exceed this (1/s) for the flags to be compared
-W = 5.0                     # the flag's window: 10 % of t_end = 50 s
+W = min(0.2 * Scenario().t_end, 0.5 * (Scenario().t_end - Scenario().disturbance_time))
 RATIOS = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 ERRS = (-0.5, 0.0, 0.5)
 
@@ -45,7 +48,7 @@ def _poles(s):
 
 
 def _slow_oscillation(p):
-    osc = p[(np.abs(p.imag) > 1e-9) & (np.abs(p.imag) < math.pi / W)]
+    osc = p[(np.abs(p.imag) > 1e-9) & (np.abs(p.imag) < 2 * math.pi / W)]
     return bool(osc.size) and osc.real.max() > -0.2
 
 
@@ -77,19 +80,25 @@ def test_flag_equals_linear_stability_outside_band(linear_batch):
     assert mismatched == 0
 
 
+#: Mildly unstable loops (0 < max Re p <= BAND): the grid's band holds stable loops only.
+NEAR_UNSTABLE = [Scenario(inertia_ratio=0.1, observer="fast", err_JM=-0.05, err_JL=e,
+                          err_Ks=-0.35, backlash=0.0, torque_limit=math.inf)
+                 for e in (-0.5, 0.0, 0.45)]
+
+
 def test_band_cases_are_rare_and_one_sided(linear_batch):
-    """Inside the band the only disagreements are slowly decaying (stable) loops flagged
-    unstable; a linearly unstable loop is never flagged stable, and few loops are affected."""
-    in_band = mismatched = 0
+    """Inside the band the flag may call a slowly decaying (stable) loop unstable, but never a
+    linearly unstable loop stable; few loops of the grid lie in the band."""
+    band = []
     for s, flag in zip(LINEAR, linear_batch["stable"]):
         max_re = _poles(s).real.max()
         if abs(max_re) <= BAND:
-            in_band += 1
-            if bool(flag) != (max_re < 0):
-                mismatched += 1
-                assert max_re < 0 and not flag, (s, max_re)
-    assert in_band < 0.1 * len(LINEAR)              # 38 of 729
-    assert mismatched <= in_band
+            band.append((s, bool(flag), max_re))
+    assert 10 <= len(band) < 0.1 * len(LINEAR)      # 38 of 729
+    near = simulate_batch(NEAR_UNSTABLE)["stable"]
+    band += [(s, bool(flag), _poles(s).real.max()) for s, flag in zip(NEAR_UNSTABLE, near)]
+    assert all(0 < _poles(s).real.max() <= BAND for s in NEAR_UNSTABLE)
+    assert not [(s, max_re) for s, flag, max_re in band if max_re >= 0 and flag]
 
 
 def test_linearly_unstable_loops_diverge_without_limit(linear_batch):
@@ -139,19 +148,13 @@ def test_limited_stable_loops_outside_band_flagged_stable():
     assert len(stable) > 200
     res = simulate_batch(stable)
     bad = [s for s, f in zip(stable, res["stable"]) if not f]
-    # the only exception is a missed limiter switch of the kernel (the engine stays at
-    # T_M = +1.2 after t = 1.2 s while the reference leaves saturation; its ω_L runs away to 47
-    # rad/s): xfail test_missed_limiter_switch in test_simulate_accuracy.py
     assert not bad, bad[:3]
 
 
-KNOWN_MISSED_SWITCH = Scenario(inertia_ratio=0.1, observer="fast", err_JM=0.0, err_JL=0.0,
-                               err_Ks=0.5)
-
-
 # A clearly stable loop (max Re p = -0.168, transient decays by e^{-0.168·25} ≈ 0.015 after
-# the load step) whose 15 s oscillation period spans three 5 s windows: window ranges
-# 0.32, 0.038, 0.048 — the last exceeds 90 % of the one before, so the run is flagged unstable.
+# the load step) whose 15 s oscillation period is longer than the window: one of the loops
+# _slow_oscillation leaves out of the comparison, flagged stable (peak-to-peak ranges over 5 s
+# windows, the flag before its RMS windows, called it unstable).
 def test_slow_decaying_oscillation_flagged_stable():
     s = Scenario(inertia_ratio=5.0, observer="slow", err_JM=0.5, err_JL=0.5, err_Ks=0.0,
                  backlash=0.0, torque_limit=math.inf)
