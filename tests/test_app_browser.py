@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import shutil
 import time
 from pathlib import Path
 from urllib.parse import parse_qsl, urlparse
@@ -22,9 +21,6 @@ pytestmark = [pytest.mark.browser,
               pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
 
 TIMEOUT_MS = 60_000
-TESTS_DIR = Path(__file__).resolve().parent
-ARTIFACTS = TESTS_DIR / "artifacts"
-DOCS_PICTURE = TESTS_DIR.parent / "docs" / "dashboard.png"
 COLUMNS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s")
 
 _HAS_DATA = """(name) => {
@@ -37,6 +33,11 @@ _FULL_URL = """(keys) => {
   return keys.every(k => q.has(k));
 }"""
 _COLUMN = """([name, col]) => Array.from(Bokeh.documents[0].get_model_by_name(name).data[col])"""
+#: Resolves once the browser has rendered two more frames (what is pending is painted).
+_PAINTED = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
+#: The link's err_JL is the given value (the URL follows the state after the next paint).
+_URL_ERR_JL = ("(v) => Math.abs(parseFloat(new URLSearchParams(location.search).get('err_JL'))"
+               " - v) < 1e-9")
 
 
 @pytest.fixture(scope="module")
@@ -174,9 +175,7 @@ def test_keyboard_slider_changes_plot_data_and_url(app_page, query_keys):
     p.wait_for_function(
         "() => Bokeh.documents[0].get_model_by_name('time_fast').data !== window.__first",
         timeout=TIMEOUT_MS)
-    p.wait_for_function(
-        "() => Math.abs(parseFloat(new URLSearchParams(location.search).get('err_JL')) - 0.23) < 1e-9",
-        timeout=TIMEOUT_MS)
+    p.wait_for_function(_URL_ERR_JL, arg=0.23, timeout=TIMEOUT_MS)
     err = float(dict(app_page.query())["err_JL"])
     assert err == pytest.approx(0.23, abs=1e-9)
     assert [k for k, _ in app_page.query()] == list(query_keys)
@@ -204,14 +203,16 @@ def test_zoom_stays_while_the_data_changes(app_page, query_keys):
     p.evaluate(_SPEED_RANGE.replace("return [m.y_range.start, m.y_range.end];",
                                     "m.y_range.setv({start: 0.9, end: 1.1}); return 0;"))
     p.evaluate("() => { window.__first = Bokeh.documents[0].get_model_by_name('time_fast').data; }")
-    time.sleep(0.5)
+    # the range change and the key press go to the server in this order (one websocket)
     handle = _slider_handle(p, "Load inertia error")
     handle.focus()
     handle.press("ArrowRight")
     p.wait_for_function(
         "() => Bokeh.documents[0].get_model_by_name('time_fast').data !== window.__first",
         timeout=TIMEOUT_MS)
-    time.sleep(0.5)
+    # the whole update is in (ranges arrive with the data; the URL follows after the paint)
+    p.wait_for_function(_URL_ERR_JL, arg=0.21, timeout=TIMEOUT_MS)
+    p.evaluate(_PAINTED)
     assert p.evaluate(_SPEED_RANGE) == [0.9, 1.1]
     assert fitted != [0.9, 1.1] and fitted[0] < 0.5 < 1.1 < fitted[1]
     app_page.assert_clean()
@@ -272,24 +273,21 @@ def test_script_in_link_is_shown_as_text_not_run(app_page, query_keys, app_serve
     assert p.locator("script", has_text="alert(1)").count() == 0
     assert dict(app_page.query())["view"] == "both"
     assert dict(app_page.query())["err_JL"] == "0.3"
-    time.sleep(0.5)
+    p.evaluate(_PAINTED)               # the notice is in the page and painted
     app_page.assert_clean()            # includes: no alert() dialog
     assert "Traceback" not in _log_text(app_server)
 
 
 # -- (e) -------------------------------------------------------------------------------
-def test_screenshot_of_default_page(app_page, query_keys):
+def test_screenshot_of_default_page(app_page, query_keys, tmp_path):
     app_page.open(keys=query_keys)
     p = app_page.page
-    p.wait_for_timeout(1000)           # let the canvases paint
-    ARTIFACTS.mkdir(exist_ok=True)
-    out = ARTIFACTS / "dashboard.png"
+    p.evaluate(_PAINTED)               # the data are in: let the canvases paint them
+    out = tmp_path / "dashboard.png"
     p.screenshot(path=str(out), full_page=True, timeout=TIMEOUT_MS)
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(data) > 20_000
-    if not DOCS_PICTURE.exists() and DOCS_PICTURE.parent.is_dir():
-        shutil.copyfile(out, DOCS_PICTURE)
     app_page.assert_clean()
 
 
