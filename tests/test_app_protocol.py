@@ -11,6 +11,7 @@ is refused by Bokeh's own property validation before the app sees it: the client
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import html
 import json
 import math
@@ -209,7 +210,9 @@ def test_a_choice_and_a_click_in_one_burst_leave_no_traceback(app_server):
                     "kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": {
                         "type": "event", "name": "button_click", "values": {
                             "type": "map", "entries": [["model", {"id": button["id"]}]]}}}]})
-            await asyncio.sleep(3.0)
+            # a map drawn: the burst, sent before, has been handled (else the log says why)
+            with contextlib.suppress(TimeoutError, asyncio.TimeoutError):
+                await c.wait_patch("cells per observer", timeout=60)
         finally:
             await c.close()
     _run(go())

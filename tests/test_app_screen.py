@@ -16,11 +16,11 @@ import json
 import os
 import math
 import re
-import time
 from pathlib import Path
 from urllib.parse import parse_qsl
 
 import pytest
+from conftest import wait_until
 
 import twomass as tm
 
@@ -336,18 +336,20 @@ def _computed(scen) -> Computed:
     return _CACHE[scen]
 
 
-def wait_until(predicate, timeout=TIMEOUT_S, interval=0.05):
-    """Poll ``predicate`` until it returns a falsy value (no mismatches); return its last value."""
-    deadline = time.monotonic() + timeout
-    while True:
-        result = predicate()
-        if not result or time.monotonic() > deadline:
-            return result
-        time.sleep(interval)
+def wait_settled(mismatches, timeout=TIMEOUT_S):
+    """Poll ``mismatches()`` (what differs) until it is empty (conftest.wait_until); return
+    its last value."""
+    last = []
+
+    def none_left():
+        last[:] = [mismatches()]
+        return not last[0]
+    wait_until(none_left, timeout)
+    return last[0]
 
 
 def assert_screen_matches(page, what: str):
-    bad = wait_until(lambda: screen_mismatches(page))
+    bad = wait_settled(lambda: screen_mismatches(page))
     assert not bad, f"after {what}:\n  " + "\n  ".join(bad)
 
 
@@ -358,7 +360,7 @@ class Checker:
         self.page, self.failures = page, []
 
     def __call__(self, what: str, variants=False):
-        bad = wait_until(lambda: screen_mismatches(self.page, variants))
+        bad = wait_settled(lambda: screen_mismatches(self.page, variants))
         self.record(what, bad)
 
     def record(self, what, bad):
@@ -435,7 +437,7 @@ def _url(page):
 def _wait_url(page, key, want):
     """Wait until the URL's ``key`` satisfies ``want`` (a value or a predicate); False if never."""
     ok = want if callable(want) else (lambda v: v == want)
-    return not wait_until(lambda: not ok(_url(page).get(key)))
+    return not wait_settled(lambda: not ok(_url(page).get(key)))
 
 
 def _read(page):
@@ -485,7 +487,7 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
     want = {k: str(v) for k, v in dict(inertia_ratio=0.2, K_s=1.0, err_JL=0.2).items()}
     check.record("the preset (URL)", [f"{k} = {url[k]}, preset {v}" for k, v in want.items()
                                       if url[k] != v])
-    check.record("the preset (selector)", wait_until(
+    check.record("the preset (selector)", wait_settled(
         lambda: [] if _preset_shown(page) == preset else [f"selector shows {_preset_shown(page)}"]))
 
     _tab(page, "Frequency responses")                   # a change while a sub-tab is open
@@ -494,7 +496,7 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
         check.record("the frequency-tab change", [f"URL: {_url(page)}"])
     _tab(page, "Time responses")
     check("a change while the frequency tab was open")
-    check.record("leaving the preset", wait_until(
+    check.record("leaving the preset", wait_settled(
         lambda: [] if _preset_shown(page) == "custom" else [f"selector shows {_preset_shown(page)}"]))
     page.locator("select").filter(has_text=preset).first.select_option(preset)   # again
     if not _wait_url(page, "err_JM", "0.1"):
@@ -524,7 +526,7 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
     bad_file.write_text("hello, this is not JSON")
     _tab(page, "Export / import")
     page.locator("input[type=file]").first.set_input_files(str(bad_file))
-    alert = wait_until(lambda: [] if any("notes.json" in a for a in _read(page)["alerts"])
+    alert = wait_settled(lambda: [] if any("notes.json" in a for a in _read(page)["alerts"])
                        else ["no notice names notes.json"])
     check.record("importing a non-JSON file", alert)
     notice = " ".join(_read(page)["alerts"])
@@ -544,7 +546,7 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
                            timeout=TIMEOUT_S * 1000)
     check.record("computing the maps", [f"status {t!r}" for t in _read(page)["status"]])
     _press(page, "Backlash", "ArrowRight", 2)
-    stale = wait_until(lambda: [] if any("Out of date" in t and "backlash = 0.01" in t
+    stale = wait_settled(lambda: [] if any("Out of date" in t and "backlash = 0.01" in t
                                          for t in _read(page)["status"])
                        else [f"status: {_read(page)['status']}"])
     check.record("a change the map was not computed for", stale)
@@ -563,7 +565,7 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
         tables = _read(p)["tables"]
         return {k: tables.get(k) for k in ("gains-fast", "gains-slow")}
 
-    same_tables = wait_until(lambda: [] if gains(fresh) == gains(page) else [
+    same_tables = wait_settled(lambda: [] if gains(fresh) == gains(page) else [
         f"a fresh tab shows {gains(fresh)}, the tab that got there by changes {gains(page)}"])
     check.record("opening the same link in a fresh tab", same_tables)
     fresh.close()
@@ -602,7 +604,7 @@ def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport)
     page.on("pageerror", lambda e: errors.append(str(e)))
     try:
         _open(page)
-        assert not wait_until(lambda: screen_mismatches(page))
+        assert not wait_settled(lambda: screen_mismatches(page))
         shots = []
 
         def shot(name):
@@ -625,7 +627,7 @@ def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport)
             'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""")
         shot("robustness")
         _tab(page, "Variants")
-        assert not wait_until(lambda: screen_mismatches(page, variants=True))
+        assert not wait_settled(lambda: screen_mismatches(page, variants=True))
         shot("variants")
         _tab(page, "Theory")
         page.locator("mjx-container").nth(5).wait_for(state="attached")

@@ -10,7 +10,6 @@ import asyncio
 import html
 import json
 import re
-import time
 import urllib.request
 from pathlib import Path
 
@@ -240,9 +239,7 @@ def test_maps_wait_their_turn_and_a_closed_page_leaves_the_queue(server):
         await pages[0].close()
         await pages[1].close()
     _run(go())
-    deadline = time.monotonic() + 30
-    while "map left the queue" not in _log_since(log_path, start) and time.monotonic() < deadline:
-        time.sleep(0.2)
+    wait_until(lambda: "map left the queue" in _log_since(log_path, start), 30, interval=0.2)
     log = _log_since(log_path, start)
     assert "map left the queue" in log, log[-2000:]
     assert "Traceback" not in log, log[-3000:]
