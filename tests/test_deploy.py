@@ -8,7 +8,6 @@ import asyncio
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -16,10 +15,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
-pytestmark = pytest.mark.skipif(shutil.which("nginx") is None and os.geteuid() != 0,
-                                reason="nginx not installed and not root to install it")
+pytestmark = [pytest.mark.deploy,
+              pytest.mark.skipif(shutil.which("nginx") is None and os.geteuid() != 0,
+                                 reason="nginx not installed and not root to install it")]
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
+pytestmark = pytest.mark.docker
+
 
 @pytest.mark.skipif(os.geteuid() != 0 or os.environ.get("TWOMASS_SKIP_DOCKER") == "1",
                     reason="needs root for a private Docker engine (or TWOMASS_SKIP_DOCKER=1)")
