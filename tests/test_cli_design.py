@@ -246,13 +246,18 @@ def check_error(res):
 
 
 @pytest.mark.parametrize("args", BAD, ids=lambda a: " ".join(a) or "missing")
-def test_bad_arguments_module(args):
-    check_error(run("module", "design", *args))
+def test_bad_arguments(args, capsys):
+    """main() in-process: exit 2, nothing on stdout, one error line (the processes: below)."""
+    with pytest.raises(SystemExit) as info:
+        main(["design", *args])
+    out = capsys.readouterr()
+    check_error(subprocess.CompletedProcess(args, info.value.code, out.out, out.err))
 
 
-@pytest.mark.parametrize("args", [BAD[0], BAD[1], BAD[7], BAD[9]], ids=lambda a: " ".join(a) or "missing")
-def test_bad_arguments_script(args):
-    check_error(run("script", "design", *args))
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS))
+@pytest.mark.parametrize("args", [BAD[0], BAD[9]], ids=" ".join)    # argparse's, Scenario's
+def test_bad_arguments_in_a_process(entry, args):
+    check_error(run(entry, "design", *args))
 
 
 def test_error_names_the_field(capsys):
@@ -304,7 +309,7 @@ def test_extreme_values_are_one_line_errors(args, option, capsys):
     assert option in err, err
 
 
-@pytest.mark.parametrize("args", [a for a, _ in OVERFLOW[:5]], ids=lambda a: " ".join(a))
+@pytest.mark.parametrize("args", [OVERFLOW[0][0], OVERFLOW[4][0]], ids=lambda a: " ".join(a))
 def test_extreme_values_subprocess(args):
     check_error(run("module", "design", "--inertia-ratio", "1", *args))
 

@@ -115,6 +115,7 @@ def _random_scenarios(n=25, seed=20240611):
 RANDOM = _random_scenarios()
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("k", range(len(RANDOM)))
 def test_random_scenarios_match_reference(k):
     s = RANDOM[k]
@@ -157,6 +158,7 @@ STIFF_STABLE = [
 ]
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("kw", STIFF_STABLE)
 def test_stiff_linear_extremes(kw):
     """R0 = 0.05 with a fast observer: eigenvalues down to -1.4e4 rad/s against a 0.025 s grid
@@ -181,6 +183,7 @@ def test_stiff_linear_extremes(kw):
         assert r.metrics["stable"] is True
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("kw", [
     dict(fast_cutoff_ratio=200.0, err_JM=0.5),
     dict(fast_cutoff_ratio=200.0, err_JM=0.5, err_JL=0.5, err_Ks=-0.5),
@@ -214,6 +217,7 @@ def test_stiff_unstable_extremes_diverge_like_reference(fc, errs):
     assert r.diverged_at - h - 1e-12 <= t_star <= r.diverged_at + 1e-12
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("errs", [(-0.5, -0.5, 0.0), (-0.5, 0.0, 0.5)])
 def test_moderately_unstable_divergence_time(errs):
     """R0 = 1, fast observer, J_M -50 %: max Re ~ +0.73 / +0.99 rad/s; the divergence time is
@@ -313,6 +317,7 @@ def _linear_response(s, t, out="omega_L"):
     return y
 
 
+@pytest.mark.slow                  # python-control's linear response per case
 @pytest.mark.parametrize("observer", ["fast", "slow", "pi"])
 @pytest.mark.parametrize("inertia_ratio", [0.05, 0.2, 1.0, 5.0, 20.0])
 def test_linear_case_equals_python_control(observer, inertia_ratio):
@@ -379,6 +384,7 @@ SAMPLED_CASES = [
 ]
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("kw", SAMPLED_CASES)
 def test_sampled_matches_independent_implementation(kw):
     s = Scenario(sample_time=0.05, ref_step=0.0, **kw)
