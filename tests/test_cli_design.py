@@ -407,7 +407,7 @@ def test_exotic_number_forms_refused(name, form, capsys):
     assert OPTION[name] in err and "ASCII" in err, err
 
 
-@pytest.mark.parametrize("text", ["\u0661", "1_0"])
+@pytest.mark.parametrize("text", ["\u0661"])
 def test_exotic_number_forms_subprocess(text):
     res = run("script", "design", "--inertia-ratio", text)
     check_error(res)

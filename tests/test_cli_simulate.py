@@ -280,10 +280,9 @@ def test_bad_value_message_names_field(args, name, capsys):
     assert name in err
 
 
-@pytest.mark.parametrize("args", [BAD[0], BAD[1], BAD[10], BAD[16], BAD[19], BAD[22]],
-                         ids=["range", "not-a-number", "nan-limit", "dist-after-end",
-                              "slow-r", "n-points"])
+@pytest.mark.parametrize("args", [BAD[0], BAD[19]], ids=["range", "slow-r"])
 def test_bad_values_subprocess(args):
+    """In a real process (every bad value is checked in-process above): exit 2, one line."""
     proc = _cli("simulate", "--json", *args)
     assert proc.returncode == 2
     assert proc.stdout == ""
