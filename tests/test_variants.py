@@ -292,6 +292,7 @@ def test_ip_step_overshoot_lower_than_pi_on_paper_case(observer):
     assert m["ip"]["stable"] and m["pi"]["stable"]
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("observer", ["fast", "slow", "pi"])
 @pytest.mark.parametrize("kw", [{}, {"inertia_ratio": 0.2}, {"inertia_ratio": 5.0},
                                 {"anti_windup": True, "torque_limit": 0.6},
@@ -324,6 +325,7 @@ def test_ip_linear_simulation_equals_python_control(observer):
     assert np.max(np.abs(np.asarray(y.outputs)[0][before] - r.omega_M[before])) <= 1e-6
 
 
+@pytest.mark.slow                  # a high-accuracy reference solution per case
 @pytest.mark.parametrize("kw", [{}, {"observer": "slow", "torque_limit": 0.6, "anti_windup": True},
                                 {"observer": "pi"}])
 def test_ip_sampled_controller_matches_independent_implementation(kw):
