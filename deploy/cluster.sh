@@ -10,7 +10,7 @@ case "$cmd" in
 start)
     n=${3:-2}; proxy=${4:-$(free_port)}
     command -v nginx >/dev/null || { apt-get update -qq; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nginx-light >/dev/null || apt-get install -y -qq nginx >/dev/null; }
-    mkdir -p "$dir/tmp"
+    mkdir -p "$dir/tmp"; dir=$(cd "$dir" && pwd)
     ups=""
     for i in $(seq "$n"); do
         port=$(free_port)
@@ -22,10 +22,11 @@ start)
             sh deploy/serve.sh > "$dir/app$i.log" 2>&1 &
         echo $! >> "$dir/app.pids"
         echo "$port" >> "$dir/app.ports"
-        ups="$ups server 127.0.0.1:$port;"
+        ups="$ups 127.0.0.1:$port"
     done
-    sed -e "s|@PREFIX@|$dir|g" -e "s|@LISTEN@|127.0.0.1:$proxy|" -e "s|@UPSTREAMS@|$ups|" \
-        deploy/nginx.conf.template > "$dir/nginx.conf"
+    # the same template and renderer as the compose proxy's (deploy/nginx.sh)
+    TWOMASS_UPSTREAMS="$ups" TWOMASS_PROXY_LISTEN="127.0.0.1:$proxy" TWOMASS_PROXY_PREFIX="$dir" \
+        sh deploy/nginx.sh render > "$dir/nginx.conf"
     for port in $(cat "$dir/app.ports"); do
         for _ in $(seq 300); do curl -sf -o /dev/null "http://127.0.0.1:$port/liveness" && break; sleep 0.2; done
     done

@@ -2,7 +2,10 @@
 
 Uses deploy/cluster.sh and the same protocol client as benchmarks/bench_load.py: a few
 concurrent sessions each change a slider and must all get their updates, with no error and no
-traceback in the servers' logs. Skipped where nginx is missing and cannot be installed (not root).
+traceback in the servers' logs. The one nginx template (deploy/nginx.conf.template, rendered by
+deploy/nginx.sh) is checked with ``nginx -t`` as the cluster renders it and as the compose proxy
+renders it (the compose stack itself runs in scripts/docker_check.sh). Skipped where nginx is
+missing and cannot be installed (not root).
 """
 import asyncio
 import os
@@ -33,6 +36,83 @@ def cluster():
     finally:
         subprocess.run(["bash", "deploy/cluster.sh", "stop", d], cwd=ROOT, timeout=120)
         shutil.rmtree(d, ignore_errors=True)
+
+
+def _nginx_t(conf: Path, prefix: Path) -> subprocess.CompletedProcess:
+    """``nginx -t`` on ``conf`` with its own prefix (no root, nothing outside ``prefix``)."""
+    return subprocess.run(["nginx", "-t", "-e", str(prefix / "test-error.log"), "-p", str(prefix),
+                           "-c", str(conf)], capture_output=True, text=True, timeout=60)
+
+
+def test_cluster_renders_the_template_to_a_config_nginx_accepts(cluster):
+    _, d = cluster
+    conf = d / "nginx.conf"
+    text = conf.read_text()
+    assert "@" not in text                                  # every placeholder filled
+    ports = (d / "app.ports").read_text().split()
+    servers = [line.split()[1] for line in text.splitlines() if line.strip().startswith("server ")
+               and line.strip().endswith(";") and ":" in line]
+    assert servers == [f"127.0.0.1:{p};" for p in ports]   # one upstream line per app process
+    out = _nginx_t(conf, d)
+    assert out.returncode == 0, out.stderr
+
+
+def test_compose_proxy_renders_the_same_template_to_a_config_nginx_accepts(tmp_path):
+    """The proxy of deploy/docker-compose.yml runs deploy/nginx.sh on deploy/nginx.conf.template
+    (both mounted from the repository) with the environment the compose file gives it. Here the
+    same script renders the same template with that environment and ``nginx -t`` checks the result.
+    Two test-only substitutions, both outside the configuration's text: the prefix is a temporary
+    directory (not the container's /tmp/nginx), and the upstream host names, which only Docker's
+    DNS on the compose network resolves (``nginx -t`` resolves them), become distinct loopback
+    addresses with the same ports. That the names are the compose file's app services, listening
+    on the port the image serves, is asserted here; that they resolve and serve is
+    scripts/docker_check.sh's compose stage (tests/test_docker.py)."""
+    import yaml
+
+    if shutil.which("nginx") is None:
+        pytest.skip("nginx not installed")
+    deploy = ROOT / "deploy"
+    compose = yaml.safe_load((deploy / "docker-compose.yml").read_text())
+    services, proxy = compose["services"], compose["services"]["proxy"]
+    env = {k: str(v) for k, v in proxy["environment"].items()}
+    # the command runs a mounted script; the script finds the template next to itself
+    sh, script, mode = proxy["command"]
+    assert (sh, mode) == ("sh", "run")
+    mounts = {}
+    for volume in proxy["volumes"]:
+        source, target, *_ = volume.split(":")
+        mounts[target] = (deploy / source).resolve()
+        assert mounts[target].is_file(), volume
+        assert Path(target).parent == Path(script).parent and Path(target).name == Path(source).name
+    assert mounts[script] == deploy / "nginx.sh"
+    assert (deploy / "nginx.conf.template") in mounts.values()
+    # the published port reaches the port nginx listens on
+    assert [str(p).rsplit(":", 1)[-1] for p in proxy["ports"]] == [env["TWOMASS_PROXY_LISTEN"]]
+    # upstreams: each app service once, on the image's port (5006 unless a service sets another)
+    upstreams = env["TWOMASS_UPSTREAMS"].split()
+    apps = [name for name, svc in services.items() if "build" in svc]     # the app image's
+    assert sorted(u.rsplit(":", 1)[0] for u in upstreams) == sorted(apps) and len(apps) >= 2
+    for u in upstreams:
+        host, port = u.rsplit(":", 1)
+        assert port == str(services[host].get("environment", {}).get("TWOMASS_PORT", 5006)), u
+    loopback = " ".join(f"127.0.0.{i}:{u.rsplit(':', 1)[1]}" for i, u in enumerate(upstreams, 1))
+    out = subprocess.run(["sh", str(mounts[script]), "check"], capture_output=True, text=True,
+                         env={**os.environ, **env, "TWOMASS_UPSTREAMS": loopback,
+                              "TWOMASS_PROXY_PREFIX": str(tmp_path)}, timeout=60)
+    assert out.returncode == 0, out.stderr
+    text = (tmp_path / "nginx.conf").read_text()
+    assert [line.split()[1] for line in text.splitlines()
+            if line.strip().startswith("server 127.0.0.")] == [f"{u};" for u in loopback.split()]
+    assert f"listen {env['TWOMASS_PROXY_LISTEN']};" in text
+    assert f"error_log {env['TWOMASS_PROXY_ERROR_LOG']} warn;" in text
+
+
+def test_renderer_refuses_values_that_would_break_out_of_a_directive(tmp_path):
+    for bad in ("app1:5006; include /etc/passwd", "app1:5006}", ""):
+        out = subprocess.run(["sh", "deploy/nginx.sh", "render"], cwd=ROOT, capture_output=True,
+                             text=True, env=dict(os.environ, TWOMASS_UPSTREAMS=bad,
+                                                 TWOMASS_PROXY_PREFIX=str(tmp_path)), timeout=30)
+        assert out.returncode != 0 and "include" not in out.stdout, bad
 
 
 def _run(coro, timeout=200):
