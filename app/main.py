@@ -8,7 +8,7 @@ from twomass_app.compat import PAINT_SHIMS_JS, quiet_refused_client_values
 from twomass_app.dashboard import Dashboard, release_memory
 from twomass_app.startup import log_threading_layer
 
-pn.extension("mathjax", notifications=False)   # the Theory tab's equations, served locally
+pn.extension(notifications=False)
 logging.getLogger("twomass.app").setLevel(logging.INFO)
 log_threading_layer()             # once per process: "numba threading layer: omp"
 quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback

@@ -308,9 +308,8 @@ def test_robustness_map_computes_in_the_page_and_theory_renders(app_page, query_
         .data.image[0]; return [im.length !== undefined ? im.length : 0]; }""")
     assert shape[0] in (10, 100)       # 10 x 10 cells (nested or flat)
     p.locator(".bk-tab", has_text="Theory").first.click()
-    p.locator("mjx-container").nth(20).wait_for(state="attached", timeout=TIMEOUT_MS)
-    assert p.locator("mjx-container svg").count() > 20
-    assert p.locator('[data-mml-node="merror"]').count() == 0
+    p.locator("math").nth(20).wait_for(state="attached", timeout=TIMEOUT_MS)
+    assert p.locator("math[display='block']").count() > 20
     app_page.assert_clean()
 
 

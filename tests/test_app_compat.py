@@ -100,9 +100,7 @@ def test_every_dashboard_control_skips_the_debounce(compat):
     from twomass_app.dashboard import Dashboard
 
     d = Dashboard()
-    widgets = [w for c in d.controls.items.values()
-               for w in (getattr(c, "widget", None), getattr(c, "slider", None),
-                         getattr(c, "auto", None), getattr(c, "off", None)) if w is not None]
+    widgets = d.controls.widgets()
     assert len(widgets) >= 23
     default = pn.widgets.FloatSlider()._debounce
     assert default > 0 and all(w._debounce == 0 for w in widgets)

@@ -24,6 +24,12 @@ def _c(dash, name):
     return dash.controls.items[name]
 
 
+def _w(dash, name):
+    """The widget holding a field's number (a plain control is its widget)."""
+    c = _c(dash, name)
+    return getattr(c, "widget", None) or getattr(c, "slider", None) or c
+
+
 # -- a disabled control shows the value in use --------------------------------------------
 @pytest.mark.parametrize("R0", [0.2, 1.0, 5.0, 20.0])
 def test_the_r_slider_shows_p_while_r_is_left_to_the_design(dash, R0):
@@ -59,9 +65,9 @@ def test_unchecking_auto_starts_the_slider_from_the_value_in_use(dash):
     ("ref_step=50", "ref_step", 50.0),
 ])
 def test_a_link_value_outside_a_sliders_range_is_shown_as_it_is(dash, query, name, shown):
-    dash.load_query(query)
+    dash.store.load_query(query)
     assert getattr(dash.state, name) == shown
-    w = _c(dash, name).widget if name != "torque_limit" else _c(dash, name).slider
+    w = _w(dash, name)
     assert w.value == shown and w.start <= shown <= w.end
 
 
@@ -82,51 +88,55 @@ def test_no_torque_limit_says_off_on_the_disabled_slider(dash):
     ("inertia_ratio", "widget", 400.0, "must be in [0.05, 20]"),
     ("J_total", "widget", None, "is empty"),
     ("K_s", "widget", float("inf"), "must be finite"),
-    ("gamma2", "widget", float("nan"), "must be finite"),
+    ("gamma2", "widget", float("nan"), "is empty"),    # a number input maps NaN to None
     ("t_end", "widget", 10.0, "disturbance_time must be in"),            # cross-field
     ("slow_r", "slider", 3.0, "the slider is off"),                     # disabled
 ])
 def test_a_refused_widget_value_names_the_control_and_puts_the_widget_back(dash, name, attr,
                                                                          value, words):
+    from twomass_app.compat import client_change
+
     c = _c(dash, name)
-    widget = getattr(c, attr)
+    widget = getattr(c, attr, c)
     before, shown = dash.state.values(), widget.value
-    time_data = dash.figs["fast"].time.data["omega_L"]
-    widget.value = value
+    time_data = dash.compare.figs["fast"].time.data["omega_L"]
+    client_change(widget, value=value)           # as Panel handles the browser's message
     assert dash.state.values() == before
     assert widget.value == shown or (shown != shown and widget.value != widget.value)
-    assert len(dash.notices) == 1 and dash.notices[0].startswith(c.label + ": ")
-    assert words in dash.notices[0] and "link" not in dash.notices[0]
-    assert dash.figs["fast"].time.data["omega_L"] is time_data            # nothing recomputed
+    assert len(dash.store.notices) == 1 and dash.store.notices[0].startswith(c.label + ": ")
+    assert words in dash.store.notices[0] and "link" not in dash.store.notices[0]
+    assert dash.compare.figs["fast"].time.data["omega_L"] is time_data            # nothing recomputed
 
 
 def test_the_next_good_change_clears_the_notice(dash):
-    _c(dash, "err_JL").widget.value = 0.7
-    assert dash.notice.visible
-    _c(dash, "err_JL").widget.value = 0.25
-    assert dash.state.err_JL == 0.25 and dash.notices == [] and not dash.notice.visible
+    from twomass_app.compat import client_change
+
+    client_change(_w(dash, "err_JL"), value=0.7)
+    assert dash.notice.pane.visible
+    client_change(_w(dash, "err_JL"), value=0.25)
+    assert dash.state.err_JL == 0.25 and dash.store.notices == [] and not dash.notice.pane.visible
 
 
 # -- the preset selector ------------------------------------------------------------------
 def test_the_preset_selector_follows_the_state(dash):
-    from twomass_app.dashboard import CUSTOM, preset_values
+    from twomass_app.views import CUSTOM, preset_values
 
-    assert dash.preset.value == "Paper R0 = 1"               # the defaults are the paper's R0 = 1
-    dash.preset.value = "Paper R0 = 5"
-    assert dash.state.inertia_ratio == 5.0 and dash.preset.value == "Paper R0 = 5"
+    assert dash.preset.select.value == "Paper R0 = 1"               # the defaults are the paper's R0 = 1
+    dash.preset.select.value = "Paper R0 = 5"
+    assert dash.state.inertia_ratio == 5.0 and dash.preset.select.value == "Paper R0 = 5"
     dash.state.err_JL = -0.1                                 # leaves the preset
-    assert dash.preset.value == CUSTOM
-    dash.preset.value = "Paper R0 = 5"                       # the same preset again applies it
-    assert dash.state.err_JL == 0.2 and dash.preset.value == "Paper R0 = 5"
+    assert dash.preset.select.value == CUSTOM
+    dash.preset.select.value = "Paper R0 = 5"                       # the same preset again applies it
+    assert dash.state.err_JL == 0.2 and dash.preset.select.value == "Paper R0 = 5"
     dash.state.param.update(**preset_values("Nominal (no error, backlash, limit)"))
-    assert dash.preset.value == "Nominal (no error, backlash, limit)"   # reached without it
+    assert dash.preset.select.value == "Nominal (no error, backlash, limit)"   # reached without it
 
 
 def test_a_preset_is_a_whole_state(dash):
-    from twomass_app.dashboard import preset_values
+    from twomass_app.views import preset_values
 
     dash.state.param.update(t_end=120.0, sample_time=0.01, gamma1=3.0, view="slow")
-    dash.preset.value = "Paper R0 = 0.2"
+    dash.preset.select.value = "Paper R0 = 0.2"
     want = preset_values("Paper R0 = 0.2")
     assert {k: getattr(dash.state, k) for k in want} == want
     assert dash.state.view == "slow"                          # the layout is not part of it
@@ -176,5 +186,5 @@ def test_a_map_cell_click_goes_through_the_checked_path(dash):
         x, y = math.log10(m.inertia_ratio[2]), m.error[7]
     view._tap("slow", Tap())
     assert dash.state.inertia_ratio == pytest.approx(m.inertia_ratio[2], rel=1e-12)
-    np.testing.assert_array_equal(dash.figs["slow"].time.data["omega_L"],
+    np.testing.assert_array_equal(dash.compare.figs["slow"].time.data["omega_L"],
                                   tm.simulate(dash.state.scenario("slow")).omega_L)

@@ -37,7 +37,7 @@ def test_robustness_cells_equal_simulate_and_a_click_loads_the_cell(dash):
     assert dash.state.inertia_ratio == pytest.approx(m.inertia_ratio[7], rel=1e-12)
     assert dash.state.err_Ks == pytest.approx(m.error[2], rel=1e-12)
     assert dash.main_tabs.active == 0
-    np.testing.assert_array_equal(dash.figs["fast"].time.data["omega_L"],
+    np.testing.assert_array_equal(dash.compare.figs["fast"].time.data["omega_L"],
                                   tm.simulate(dash.state.scenario("fast")).omega_L)
 
 
@@ -47,7 +47,7 @@ def test_variants_table_rows_are_the_simulations_of_each_variant(dash):
     from twomass_app.compute import VARIANT_METRICS
 
     dash.main_tabs.active = MAIN_TABS.index("Variants")
-    rows = _table_rows(dash.variants_table.object)
+    rows = _table_rows(dash.views["Variants"].table.object)
     k = VARIANT_METRICS.index("overshoot")       # columns: variant, then per observer the metrics
     fast_os, slow_os = 1 + k, 1 + len(VARIANT_METRICS) + k
     yuki = tm.simulate(dash.state.scenario("fast").replace(fast_H=math.sqrt(5)))
@@ -55,7 +55,7 @@ def test_variants_table_rows_are_the_simulations_of_each_variant(dash):
     ip = tm.simulate(dash.state.scenario("slow").replace(reference_path="ip"))
     assert rows[_row(rows, "I-P reference path")][slow_os] == f"{ip.metrics['overshoot']:.1%}"
     dash.state.err_JL = -0.2                              # recomputed while the tab is open
-    rows = _table_rows(dash.variants_table.object)
+    rows = _table_rows(dash.views["Variants"].table.object)
     now = tm.simulate(dash.state.scenario("fast"))
     assert rows[_row(rows, "as set")][fast_os] == f"{now.metrics['overshoot']:.1%}"
 
@@ -81,11 +81,11 @@ def test_imported_parameter_file_applies_like_a_link(dash):
     values.update(inertia_ratio=5.0, fast_H=math.sqrt(5), reference_path="ip",
                   torque_limit=math.inf, view="slow")
     text = exports.params_json(values)
-    notices = dash.import_values(*exports.params_from_json(text), "lecture.json")
+    notices = _export(dash).import_values(*exports.params_from_json(text), "lecture.json")
     assert notices == []
     assert dash.state.values() == values
-    notices = dash.import_values(*exports.params_from_json('{"inertia_ratio": "abc"}'), "x.json")
-    assert any("inertia_ratio" in n for n in notices) and dash.notice.visible
+    notices = _export(dash).import_values(*exports.params_from_json('{"inertia_ratio": "abc"}'), "x.json")
+    assert any("inertia_ratio" in n for n in notices) and dash.notice.pane.visible
     assert dash.state.values() == values
 
 
@@ -97,14 +97,14 @@ def test_a_file_that_cannot_be_read_changes_nothing_and_says_why(dash, text, rea
 
     dash.state.param.update(inertia_ratio=3.0, err_JM=-0.2, backlash=0.0)
     before = dash.state.values()
-    data = dict(dash.figs["fast"].time.data)
-    notices = dash.import_values(*exports.params_from_json(text), "lecture.json")
+    data = dict(dash.compare.figs["fast"].time.data)
+    notices = _export(dash).import_values(*exports.params_from_json(text), "lecture.json")
     assert dash.state.values() == before
-    assert dash.figs["fast"].time.data["omega_L"] is data["omega_L"]     # nothing recomputed
+    assert dash.compare.figs["fast"].time.data["omega_L"] is data["omega_L"]     # nothing recomputed
     assert len(notices) == 1
     assert notices[0].startswith("In the file 'lecture.json': ") and reason in notices[0]
     assert "nothing changed" in notices[0] and "link" not in notices[0]
-    assert "lecture.json" in dash.notice.object and dash.notice.visible
+    assert "lecture.json" in dash.notice.pane.object and dash.notice.pane.visible
 
 
 def test_a_file_sets_only_its_valid_fields_and_conflicts_keep_the_current_value(dash):
@@ -113,7 +113,7 @@ def test_a_file_sets_only_its_valid_fields_and_conflicts_keep_the_current_value(
     dash.state.param.update(inertia_ratio=3.0, t_end=100.0, disturbance_time=80.0)
     before = dash.state.values()
     # err_JL valid; t_end = 60 conflicts with the current load-step time 80: kept at 100
-    notices = dash.import_values(*exports.params_from_json('{"err_JL": -0.1, "t_end": 60}'),
+    notices = _export(dash).import_values(*exports.params_from_json('{"err_JL": -0.1, "t_end": 60}'),
                                  "partial.json")
     assert dash.state.values() == {**before, "err_JL": -0.1}
     assert len(notices) == 1 and "t_end=60 refused" in notices[0] and "kept 100" in notices[0]
@@ -121,12 +121,12 @@ def test_a_file_sets_only_its_valid_fields_and_conflicts_keep_the_current_value(
 
 def test_sampled_time_gives_the_discrete_bode_below_nyquist(dash):
     dash.state.sample_time = 0.05
-    dash.tabs["fast"].active = 1
-    w = np.asarray(dash.figs["fast"].freq.data["w"], dtype=float)
+    dash.compare.columns["fast"].tabs.active = 1
+    w = np.asarray(dash.compare.figs["fast"].freq.data["w"], dtype=float)
     assert w.max() < math.pi / 0.05 and w.size > 100
     loop = tm.sampled_loop(dash.state.scenario("fast"))
     want = 20 * np.log10(np.abs(loop.frequency_response(w, ("plant_observed",))["plant_observed"]))
-    np.testing.assert_allclose(dash.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(dash.compare.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
     cont = dash.state.scenario("fast").replace(sample_time=0.0).loop()
     gap = np.abs(want - 20 * np.log10(np.abs(cont.frequency_response(w, ("plant_observed",))["plant_observed"])))
     assert gap.max() > 0.1                                  # the discrete loop really differs
@@ -135,9 +135,9 @@ def test_sampled_time_gives_the_discrete_bode_below_nyquist(dash):
 def test_theory_tab_is_built_when_first_opened(dash):
     from twomass_app.dashboard import MAIN_TABS
 
-    assert dash.theory_box.objects == []
+    assert dash.boxes["Theory"].objects == []
     dash.main_tabs.active = MAIN_TABS.index("Theory")
-    assert len(dash.theory_box.objects) == 1
+    assert len(dash.boxes["Theory"].objects) == 1
 
 
 def _document(dash):
@@ -158,19 +158,19 @@ def test_first_document_holds_only_the_open_tabs_and_tabs_join_when_opened(dash)
                         "robustness_fast"}
     assert "variants" not in _tables(doc)
     assert len(doc.models) < 450, len(doc.models)          # was 1183 with every tab built
-    assert all(not dash.figs[o].built(g) for o in ("fast", "slow")
+    assert all(not dash.compare.figs[o].built(g) for o in ("fast", "slow")
                for g in ("freq", "poles", "cdm"))
 
-    dash.tabs["fast"].active = 1                             # both columns follow
+    dash.compare.columns["fast"].tabs.active = 1                             # both columns follow
     names = {m.name for m in doc.models if getattr(m, "name", None)}
     assert {"freq_fast", "freq_slow"} <= names
     fr = dash.state.scenario("slow").loop().frequency_response(
-        np.asarray(dash.figs["slow"].freq.data["w"], dtype=float), ("plant_bare",))
-    np.testing.assert_allclose(dash.figs["slow"].freq.data["bare_db"],
+        np.asarray(dash.compare.figs["slow"].freq.data["w"], dtype=float), ("plant_bare",))
+    np.testing.assert_allclose(dash.compare.figs["slow"].freq.data["bare_db"],
                                20 * np.log10(np.abs(fr["plant_bare"])), rtol=1e-5, atol=1e-5)
     dash.main_tabs.active = 2                                # Variants
     assert "variants" in _tables(doc)
-    assert dash.variants_table.object.count("<tr>") > 4
+    assert dash.views["Variants"].table.object.count("<tr>") > 4
 
 
 def _tables(doc) -> set:
@@ -193,9 +193,9 @@ def _fit(dash, cols):
 
 
 def test_time_ranges_fit_the_data_on_the_server_and_keep_a_users_zoom(dash):
-    speed, torque, t = (dash.figs["fast"].speed.y_range, dash.figs["slow"].torque.y_range,
-                        dash.figs["slow"].speed.x_range)
-    assert speed is dash.figs["slow"].speed.y_range          # shared by both observers
+    speed, torque, t = (dash.compare.figs["fast"].speed.y_range, dash.compare.figs["slow"].torque.y_range,
+                        dash.compare.figs["slow"].speed.x_range)
+    assert speed is dash.compare.figs["slow"].speed.y_range          # shared by both observers
     cols = ("omega_ref", "omega_M", "omega_L", "pi_omega_L")
     np.testing.assert_allclose((speed.start, speed.end), _fit(dash, cols), rtol=1e-12)
     np.testing.assert_allclose((t.start, t.end), (0.0, dash.state.t_end), rtol=1e-12)
@@ -211,3 +211,9 @@ def test_time_ranges_fit_the_data_on_the_server_and_keep_a_users_zoom(dash):
     speed.update(start=speed.reset_start, end=speed.reset_end)   # reset tool: fitting again
     dash.state.inertia_ratio = 0.5
     np.testing.assert_allclose((speed.start, speed.end), _fit(dash, cols), rtol=1e-12)
+
+
+def _export(dash):
+    from twomass_app.views import ExportView
+
+    return ExportView(dash.store)

@@ -23,7 +23,7 @@ widget changes on a 50 ms timer). Checked per case:
    server moved no other widget's value (the state did not change);
 3. **notice**: the notice pane (``.tm-notice``) was rewritten during the case and one of its
    paragraphs names the control's label (the label of the dashboard control the widget belongs
-   to, from ``twomass_app.controls.Controls``; else the widget's own title or label).
+   to, from ``twomass_app.controls.ControlsView``; else the widget's own title or label).
 
 Where the checks are waived (the table says so row by row):
 
@@ -871,20 +871,25 @@ def _data_updates(c: Fuzzer, events) -> int:
 
 
 def control_labels() -> dict[str, str]:
-    """Widget label (or radio labels joined by ' / ') -> the label of its dashboard control."""
+    """Widget label (or radio labels joined by ' / ') -> the label its notices start with."""
     import panel as pn
-    from twomass_app.controls import Controls
-    from twomass_app.state import DashboardState
+    from twomass_app.controls import ControlsView
+    from twomass_app.store import Store
 
-    controls = Controls(DashboardState(), lambda changes, source: True, lambda s, m: None)
+    store = Store()
     out = {}
-    for control in controls.items.values():
-        for a in ("widget", "auto", "off", "slider"):
-            w = getattr(control, a, None)
+    for name, control in ControlsView(store).items.items():
+        if isinstance(control, pn.widgets.Widget):       # a plain control: Widget.from_param
+            widgets, label = [control], store.state.param[name].label
+        else:
+            widgets = [getattr(control, a) for a in ("widget", "auto", "off", "slider")
+                       if hasattr(control, a)]
+            label = control.label
+        for w in widgets:
             if isinstance(w, pn.widgets.RadioButtonGroup):
-                out[" / ".join(w.labels)] = control.label
-            elif isinstance(w, pn.widgets.Widget):
-                out[w.label] = control.label
+                out[" / ".join(w.labels)] = label
+            else:
+                out[w.label] = label
     return out
 
 

@@ -200,7 +200,7 @@ GOOD_CASES = [
 
 
 def _check_notice_html(dash):
-    html_text = dash.notice.object
+    html_text = dash.notice.pane.object
     assert "<script" not in html_text.lower()
     # only the notice's own wrapper and paragraph tags are raw HTML
     inner = html_text.replace('<div class="tm-notice" role="alert">', "").replace("</div>", "")
@@ -210,51 +210,51 @@ def _check_notice_html(dash):
 @pytest.mark.parametrize("query,names,expected", BAD_CASES, ids=[c[0] for c in BAD_CASES])
 def test_bad_link_gives_notice_and_keeps_good_fields(dash_mod, query, names, expected):
     dash = dash_mod.Dashboard()
-    notices = dash.load_query(query)
+    notices = dash.store.load_query(query)
     assert notices, query
     joined = " ".join(notices)
     for n in names:
         assert n in joined
-        assert n in dash.notice.object
+        assert n in dash.notice.pane.object
     for k, v in expected.items():
         assert getattr(dash.state, k) == v, (k, getattr(dash.state, k), v)
     untouched = {k: v for k, v in D.items() if k not in expected and k not in query}
     for k, v in untouched.items():
         assert getattr(dash.state, k) == v, k
-    assert dash.notice.visible
+    assert dash.notice.pane.visible
     _check_notice_html(dash)
     _assert_valid(dash.state)
-    assert dash.error == ""
+    assert dash.store.error == ""
 
 
 def test_script_in_view_is_escaped(dash_mod):
     dash = dash_mod.Dashboard()
-    dash.load_query("view=<script>alert(1)</script>")
-    assert "&lt;script&gt;" in dash.notice.object
-    assert "<script" not in dash.notice.object
+    dash.store.load_query("view=<script>alert(1)</script>")
+    assert "&lt;script&gt;" in dash.notice.pane.object
+    assert "<script" not in dash.notice.pane.object
 
 
 def test_long_value_is_shortened_in_notice(dash_mod):
     dash = dash_mod.Dashboard()
-    dash.load_query("inertia_ratio=" + "x" * 5000)
-    assert "inertia_ratio" in dash.notice.object
-    assert len(dash.notice.object) < 500
+    dash.store.load_query("inertia_ratio=" + "x" * 5000)
+    assert "inertia_ratio" in dash.notice.pane.object
+    assert len(dash.notice.pane.object) < 500
 
 
 @pytest.mark.parametrize("query,expected", GOOD_CASES, ids=[c[0] for c in GOOD_CASES])
 def test_good_link_applies_without_notice(dash_mod, query, expected):
     dash = dash_mod.Dashboard()
-    assert dash.load_query(query) == []
+    assert dash.store.load_query(query) == []
     for k, v in expected.items():
         assert getattr(dash.state, k) == v, k
-    assert not dash.notice.visible
-    assert dash.notice.object == ""
+    assert not dash.notice.pane.visible
+    assert dash.notice.pane.object == ""
     _assert_valid(dash.state)
 
 
 def test_load_query_accepts_session_args_dict(dash_mod):
     dash = dash_mod.Dashboard()
-    notices = dash.load_query({"err_JL": [b"0.3"], "inertia_ratio": [b"abc"]})
+    notices = dash.store.load_query({"err_JL": [b"0.3"], "inertia_ratio": [b"abc"]})
     assert dash.state.err_JL == 0.3 and dash.state.inertia_ratio == 1.0
     assert any("inertia_ratio" in n for n in notices)
 
@@ -267,21 +267,21 @@ def test_load_query_accepts_session_args_dict(dash_mod):
 ])
 def test_cross_field_conflict_gives_notice_and_valid_state(dash_mod, query, names):
     dash = dash_mod.Dashboard()
-    notices = dash.load_query(query)
+    notices = dash.store.load_query(query)
     assert notices
     assert any(n in " ".join(notices) for n in names)
-    assert dash.notice.visible
+    assert dash.notice.pane.visible
     _check_notice_html(dash)
     _assert_valid(dash.state)
-    assert dash.error == ""
+    assert dash.store.error == ""
     # and the figures show this valid state
     sim = tm.simulate(dash.state.scenario("fast"))
-    np.testing.assert_array_equal(dash.figs["fast"].time.data["omega_L"], sim.omega_L)
+    np.testing.assert_array_equal(dash.compare.figs["fast"].time.data["omega_L"], sim.omega_L)
 
 
 def test_cross_field_conflict_keeps_other_fields(dash_mod):
     dash = dash_mod.Dashboard()
-    dash.load_query("slow_r=50&err_JL=0.3&backlash=0.02")
+    dash.store.load_query("slow_r=50&err_JL=0.3&backlash=0.02")
     assert dash.state.slow_r is None
     assert dash.state.err_JL == 0.3 and dash.state.backlash == 0.02
     _assert_valid(dash.state)
@@ -294,12 +294,12 @@ TIME_COLS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "d_hat")
 
 
 def _sources(dash):
-    return {o: (f.time, f.freq, f.pole_nom, f.pole_real) for o, f in dash.figs.items()}
+    return {o: (f.time, f.freq, f.pole_nom, f.pole_real) for o, f in dash.compare.figs.items()}
 
 
 def _figures(dash):
     return {o: (f.plant_mag, f.plant_phase, f.closed, f.pole_fig, f.speed, f.torque)
-            for o, f in dash.figs.items()}
+            for o, f in dash.compare.figs.items()}
 
 
 def _check_data(dash, compute_mod):
@@ -308,7 +308,7 @@ def _check_data(dash, compute_mod):
     pi = tm.simulate(state.scenario("pi"))
     for o in ("fast", "slow"):
         scen = state.scenario(o)
-        figs = dash.figs[o]
+        figs = dash.compare.figs[o]
         sim = tm.simulate(scen)
         data = figs.time.data
         for c in TIME_COLS:
@@ -318,7 +318,7 @@ def _check_data(dash, compute_mod):
         np.testing.assert_allclose(np.asarray(data["pi_T_M"]), pi.T_M, rtol=1e-12)
 
         state.view = "both"              # hidden columns and tabs get their data when shown
-        dash.tabs[o].active = 1
+        dash.compare.columns[o].tabs.active = 1
         loop = scen.loop()
         w = np.logspace(-2, 2.5, compute_mod.N_FREQ) * math.sqrt(scen.K_s / scen.J_total)
         np.testing.assert_allclose(np.asarray(figs.freq.data["w"], dtype=float), w, rtol=1e-6)
@@ -330,49 +330,49 @@ def _check_data(dash, compute_mod):
             np.testing.assert_allclose(got, 20 * np.log10(np.abs(fr[name])), rtol=1e-5, atol=1e-5,
                                        err_msg=f"{o} {col}")
 
-        dash.tabs[o].active = 2
+        dash.compare.columns[o].tabs.active = 2
         for src, real in ((figs.pole_real, True), (figs.pole_nom, False)):
             p = scen.loop(real=real).poles
             np.testing.assert_allclose(np.asarray(src.data["x"]), p.real, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(np.asarray(src.data["y"]), p.imag, rtol=1e-12, atol=1e-12)
-        dash.tabs[o].active = 0
+        dash.compare.columns[o].tabs.active = 0
         state.view = view
 
 
 def test_sources_hold_twomass_results_default(dash_mod, compute_mod):
     dash = dash_mod.Dashboard()
     _check_data(dash, compute_mod)
-    assert dash.figs["fast"].time.name == "time_fast"
-    assert dash.figs["slow"].time.name == "time_slow"
-    assert dash.columns["fast"].visible and dash.columns["slow"].visible
+    assert dash.compare.figs["fast"].time.name == "time_fast"
+    assert dash.compare.figs["slow"].time.name == "time_slow"
+    assert dash.compare.columns["fast"].layout.visible and dash.compare.columns["slow"].layout.visible
 
 
 def test_sources_follow_state_and_are_never_rebuilt(dash_mod, compute_mod):
     dash = dash_mod.Dashboard()
     srcs, figs = _sources(dash), _figures(dash)
-    old_omega = np.array(dash.figs["fast"].time.data["omega_L"])
-    renderer_sources = {id(r): r.data_source for f in dash.figs.values()
+    old_omega = np.array(dash.compare.figs["fast"].time.data["omega_L"])
+    renderer_sources = {id(r): r.data_source for f in dash.compare.figs.values()
                         for fig in (f.plant_mag, f.speed, f.torque, f.pole_fig)
                         for r in fig.renderers if hasattr(r, "data_source")}
 
     dash.state.param.update(inertia_ratio=0.2, err_JL=-0.3, torque_limit=math.inf, view="slow")
-    assert dash.error == ""
+    assert dash.store.error == ""
     _check_data(dash, compute_mod)
-    assert not np.allclose(dash.figs["fast"].time.data["omega_L"], old_omega)
+    assert not np.allclose(dash.compare.figs["fast"].time.data["omega_L"], old_omega)
     for o in srcs:
         assert all(a is b for a, b in zip(srcs[o], _sources(dash)[o])), o
         assert all(a is b for a, b in zip(figs[o], _figures(dash)[o])), o
-    for f in dash.figs.values():
+    for f in dash.compare.figs.values():
         for fig in (f.plant_mag, f.speed, f.torque, f.pole_fig):
             for r in fig.renderers:
                 if id(r) in renderer_sources:
                     assert r.data_source is renderer_sources[id(r)]
-    assert dash.figs["fast"].time.name == "time_fast"
-    assert dash.figs["slow"].time.name == "time_slow"
-    assert dash.columns["fast"].visible is False
-    assert dash.columns["slow"].visible is True
+    assert dash.compare.figs["fast"].time.name == "time_fast"
+    assert dash.compare.figs["slow"].time.name == "time_slow"
+    assert dash.compare.columns["fast"].layout.visible is False
+    assert dash.compare.columns["slow"].layout.visible is True
     # torque-limit marks hidden when there is no limit
-    assert not any(s.visible for s in dash.figs["fast"].limits)
+    assert not any(s.visible for s in dash.compare.figs["fast"].limits)
 
     # field by field, too
     dash.state.err_Ks = 0.05
@@ -381,60 +381,78 @@ def test_sources_follow_state_and_are_never_rebuilt(dash_mod, compute_mod):
     assert dash.state.slow_r == 2.0
     dash.state.view = "fast"
     _check_data(dash, compute_mod)
-    assert dash.columns["fast"].visible is True and dash.columns["slow"].visible is False
+    assert dash.compare.columns["fast"].layout.visible is True and dash.compare.columns["slow"].layout.visible is False
     for o in srcs:
         assert all(a is b for a, b in zip(srcs[o], _sources(dash)[o])), o
     dash.state.view = "both"
-    assert dash.columns["fast"].visible and dash.columns["slow"].visible
+    assert dash.compare.columns["fast"].layout.visible and dash.compare.columns["slow"].layout.visible
 
 
 def test_query_property_reflects_state(dash_mod, state_mod):
     dash = dash_mod.Dashboard()
     dash.state.param.update(inertia_ratio=0.2, err_JL=-0.3, torque_limit=math.inf, view="slow")
-    values, notices = state_mod.parse_query(dash.query)
+    values, notices = state_mod.parse_query(dash.link.query)
     assert notices == [] and values == dash.state.values()
     dash.page_loaded()
-    assert dash.url_source.data["query"] == [dash.query]
+    assert dash.link.source.data["query"] == [dash.link.query]
     dash.state.err_JM = 0.05
-    assert dash.url_source.data["query"] == [dash.query]
-    assert "err_JM=0.05" in dash.url_source.data["query"][0]
+    assert dash.link.source.data["query"] == [dash.link.query]
+    assert "err_JM=0.05" in dash.link.source.data["query"][0]
 
 
 # =====================================================================================
 # (e) invalid combination set from Python
 # =====================================================================================
-def test_invalid_combination_shows_error_and_keeps_last_data(dash_mod, compute_mod):
+def test_an_invalid_combination_set_from_python_is_set_back_with_a_notice(dash_mod, compute_mod):
+    # the store settles every change of the state, whoever made it (a widget from
+    # Widget.from_param sets the field the same way): the state stays a valid Scenario
     dash = dash_mod.Dashboard()
-    before = {c: np.array(dash.figs["fast"].time.data[c]) for c in TIME_COLS}
-    src = dash.figs["fast"].time
+    before = {c: np.array(dash.compare.figs["fast"].time.data[c]) for c in TIME_COLS}
+    src = dash.compare.figs["fast"].time
     dash.state.t_end = 10.0            # disturbance_time = 25 > t_end: no Scenario for it
-    assert dash.error
-    assert "disturbance_time" in dash.error
-    assert dash.notice.visible
-    assert "disturbance_time" in dash.notice.object
+    assert dash.state.t_end == 50.0 and dash.store.error == ""
+    assert len(dash.store.notices) == 1
+    assert dash.store.notices[0].startswith("Simulated time: t_end=10 refused: disturbance_time")
+    assert dash.store.notices[0].endswith("; kept 50")
+    assert dash.notice.pane.visible and "disturbance_time" in dash.notice.pane.object
     _check_notice_html(dash)
-    assert dash.figs["fast"].time is src
+    assert dash.compare.figs["fast"].time is src
     for c in TIME_COLS:
-        np.testing.assert_array_equal(dash.figs["fast"].time.data[c], before[c])
-    assert dash.figs["fast"].time.data["t"][-1] == 50.0
+        np.testing.assert_array_equal(dash.compare.figs["fast"].time.data[c], before[c])
 
-    dash.state.disturbance_time = 5.0  # valid again
-    assert dash.error == ""
-    assert not dash.notice.visible
-    assert dash.figs["fast"].time.data["t"][-1] == 10.0
+    dash.state.param.update(disturbance_time=5.0, t_end=10.0)   # valid together
+    assert dash.store.error == "" and dash.store.notices == []
+    assert not dash.notice.pane.visible
+    assert dash.compare.figs["fast"].time.data["t"][-1] == 10.0
     _check_data(dash, compute_mod)
 
 
-def test_invalid_slow_r_error_is_escaped(dash_mod, state_mod):
-    dash = dash_mod.Dashboard(state=state_mod.DashboardState(slow_r=3.0))
-    assert dash.error == "" and dash.state.slow_r == 3.0
-    before = np.array(dash.figs["slow"].time.data["omega_L"])
+def test_a_refused_slow_r_names_the_field_and_is_escaped(dash_mod, state_mod):
+    from twomass_app.store import Store
+
+    dash = dash_mod.Dashboard(Store(state=state_mod.DashboardState(slow_r=3.0)))
+    assert dash.store.error == "" and dash.state.slow_r == 3.0
+    before = np.array(dash.compare.figs["slow"].time.data["omega_L"])
     dash.state.slow_r = 15.0           # within the bounds (and the slider's), r/p = 7.5: no design
-    assert dash.state.slow_r == 15.0
-    assert "slow_r" in dash.error
-    assert dash.notice.visible
+    assert dash.state.slow_r == 3.0
+    assert "slow_r" in dash.store.notices[0] and "r/p" in dash.store.notices[0]
+    assert dash.notice.pane.visible
     _check_notice_html(dash)          # the message holds '0 < r/p < ...'
-    np.testing.assert_array_equal(dash.figs["slow"].time.data["omega_L"], before)
+    np.testing.assert_array_equal(dash.compare.figs["slow"].time.data["omega_L"], before)
+
+
+def test_a_state_no_way_in_lets_through_shows_why_and_keeps_the_data(dash_mod):
+    # the error path: a combination the settling cannot see (here: its check is bypassed)
+    dash = dash_mod.Dashboard()
+    before = np.array(dash.compare.figs["fast"].time.data["omega_L"])
+    dash.store._applying = True       # as apply() while it sets values it settled
+    dash.state.param.update(t_end=10.0)
+    dash.store._applying = False
+    dash.store.compute()
+    assert "disturbance_time" in dash.store.error
+    assert "showing the last valid one" in dash.notice.pane.object
+    _check_notice_html(dash)
+    np.testing.assert_array_equal(dash.compare.figs["fast"].time.data["omega_L"], before)
 
 
 # =====================================================================================
@@ -450,7 +468,7 @@ def test_invalid_slow_r_error_is_escaped(dash_mod, state_mod):
 ])
 def test_link_value_is_kept(dash_mod, query, name, expected):
     dash = dash_mod.Dashboard()
-    assert dash.load_query(query) == []
+    assert dash.store.load_query(query) == []
     assert getattr(dash.state, name) == expected
 
 
@@ -480,33 +498,33 @@ def test_value_set_from_python_is_kept_when_widgets_already_match(dash_mod):
 def test_load_query_on_non_default_state_leaves_valid_state(dash_mod):
     dash = dash_mod.Dashboard()
     dash.state.param.update(t_end=100.0, disturbance_time=80.0)
-    dash.load_query("t_end=30&disturbance_time=50")
-    assert dash.error == ""
+    dash.store.load_query("t_end=30&disturbance_time=50")
+    assert dash.store.error == ""
     _assert_valid(dash.state)
 
 
 def test_hidden_tab_gets_current_data_when_opened(dash_mod, compute_mod):
     dash = dash_mod.Dashboard()
-    assert dash.figs["fast"].freq.data == {}          # never shown yet: nothing sent
-    dash.tabs["fast"].active = 1
-    before = np.array(dash.figs["fast"].freq.data["obs_db"])
-    dash.tabs["fast"].active = 0
+    assert dash.compare.figs["fast"].freq.data == {}          # never shown yet: nothing sent
+    dash.compare.columns["fast"].tabs.active = 1
+    before = np.array(dash.compare.figs["fast"].freq.data["obs_db"])
+    dash.compare.columns["fast"].tabs.active = 0
     dash.state.err_JL = -0.3                       # time tab open: frequency data waits
-    np.testing.assert_array_equal(dash.figs["fast"].freq.data["obs_db"], before)
-    dash.tabs["fast"].active = 1
+    np.testing.assert_array_equal(dash.compare.figs["fast"].freq.data["obs_db"], before)
+    dash.compare.columns["fast"].tabs.active = 1
     scen = dash.state.scenario("fast")
-    w = np.asarray(dash.figs["fast"].freq.data["w"], dtype=float)
+    w = np.asarray(dash.compare.figs["fast"].freq.data["w"], dtype=float)
     want = 20 * np.log10(np.abs(scen.loop().frequency_response(w, ("plant_observed",))["plant_observed"]))
-    np.testing.assert_allclose(dash.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(dash.compare.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
     assert not np.allclose(want, before)
 
 
 
 def test_coefficient_diagram_sources(dash_mod):
     dash = dash_mod.Dashboard()
-    dash.tabs["fast"].active = 3
+    dash.compare.columns["fast"].tabs.active = 3
     for o in ("fast", "slow"):
-        f = dash.figs[o]
+        f = dash.compare.figs[o]
         g = np.asarray(f.cdm["g_nominal"].data["g"])
         np.testing.assert_allclose(g[:3], (2.5, 2.0, 2.0), rtol=1e-9)      # Manabe's form
         scen = dash.state.scenario(o)
@@ -522,7 +540,7 @@ def test_many_unknown_keys_give_one_short_notice(dash_mod):
     # 1,000 unknown keys were 1,000 notices (28,000 characters) and 1,000 log lines
     query = "&".join(f"k{i}=1" for i in range(1000)) + "&err_JL=0.3"
     dash = dash_mod.Dashboard()
-    notices = dash.load_query(query)
+    notices = dash.store.load_query(query)
     assert len(notices) == 1
     assert "'k0'" in notices[0] and "'k4'" in notices[0] and "'k5'" not in notices[0]
     assert "and 995 more" in notices[0] and len(notices[0]) < 200
@@ -535,7 +553,7 @@ def test_a_link_too_heavy_for_the_page_gets_a_shorter_t_end(dash_mod):
     from twomass_app.state import MAX_RUN_STEPS
 
     dash = dash_mod.Dashboard()
-    notices = dash.load_query("t_end=1000&K_s=79710")
+    notices = dash.store.load_query("t_end=1000&K_s=79710")
     s = dash.state.scenario("fast")
     real = s.real_plant()
     # omega_r^2 = K_s (1/J_M + 1/J_L) of the real plant (eq. 4), independently of twomass
@@ -548,4 +566,4 @@ def test_a_link_too_heavy_for_the_page_gets_a_shorter_t_end(dash_mod):
     assert s.disturbance_time <= s.t_end
     text = " ".join(notices)
     assert "t_end" in text and f"{MAX_RUN_STEPS:,}" in text and "2,000,000" in text
-    assert dash.error == ""
+    assert dash.store.error == ""

@@ -1,8 +1,8 @@
 """The Theory tab: the paper's values against twomass, equation numbers against the paper,
-and the equations rendered offline by MathJax in headless Chromium.
+and the equations drawn as MathML by headless Chromium (no math library).
 
-The browser test serves tests/apps/theory_app.py (the tab alone, with
-``pn.extension('mathjax')``) so it does not depend on the dashboard's layout.
+The browser test serves tests/apps/theory_app.py (the tab alone) so it does not depend on
+the dashboard's layout.
 """
 from __future__ import annotations
 
@@ -148,8 +148,11 @@ def test_theory_panel_builds_with_the_errata_and_table(th):
     first_row = next(ln for ln in errata.splitlines() if ln.startswith("| eq"))
     assert first_row in joined                                # rendered from the file
     math_panes = [o for o in panel.objects if isinstance(o, pn.pane.HTML)
-                  and not isinstance(o, pn.pane.Markdown) and "$$" in o.object]
-    assert len(math_panes) == len(th.SECTIONS) and all(not o.disable_math for o in math_panes)
+                  and not isinstance(o, pn.pane.Markdown) and "<math" in o.object]
+    assert len(math_panes) == len(th.SECTIONS)
+    for pane, (_, body) in zip(math_panes, th.SECTIONS):    # every formula became MathML
+        assert pane.object.count("<math ") == body.count("$$") // 2 + body.count(r"\(")
+        assert "$$" not in pane.object and r"\(" not in pane.object and pane.disable_math
 
 
 # -- browser ---------------------------------------------------------------------------
@@ -185,20 +188,28 @@ def test_equations_render_offline_in_the_browser(th, theory_server, browser):
         t0 = time.monotonic()
         page.goto(base + "/theory_app")
         n = _expected_math(th)
-        page.locator("mjx-container").nth(n - 1).wait_for(state="attached", timeout=TIMEOUT_MS)
+        page.locator("math").nth(n - 1).wait_for(state="attached", timeout=TIMEOUT_MS)
         elapsed = time.monotonic() - t0
         print(f"\n{n} formulas rendered in {elapsed:.1f} s")
-        assert page.locator("mjx-container").count() == n
-        assert page.locator("mjx-container svg").count() >= n            # SVG output, no fonts
-        assert page.locator('[data-mml-node="merror"]').count() == 0      # no TeX errors
-        assert page.locator("mjx-container[display='true']").count() == sum(
+        assert page.locator("math").count() == n
+        assert page.locator("math[display='block']").count() == sum(
             b.count("$$") // 2 for _, b in th.SECTIONS)
+        assert page.locator(".tm-tag").count() == sum(b.count("\\tag{") for _, b in th.SECTIONS)
+        # drawn as MathML by the browser: every formula has a box, a fraction is taller than a
+        # line of text, nothing is left as TeX source
+        boxes = page.locator("math").evaluate_all(
+            "els => els.map(e => { const r = e.getBoundingClientRect(); return [r.width, r.height]; })")
+        assert all(w > 0 and h > 0 for w, h in boxes), boxes
+        frac = page.locator("math:has(mfrac)").first.bounding_box()
+        text = page.get_by_text("Normalized with").first.bounding_box()
+        assert frac["height"] > 1.5 * text["height"], (frac, text)
+        assert page.locator("text=\\frac").count() == 0 and page.locator("text=$$").count() == 0
         # the values table and the errata are on the page
         page.locator("#theory-values").wait_for(state="attached")
         assert page.locator("#theory-values tbody tr").count() == len(th.paper_values())
         assert page.get_by_text("Generalizations found while checking").count() == 1
-        # MathJax came from the local server (BokehJS's bundle), nothing from elsewhere
-        assert any(urlparse(u).path.endswith("/static/js/bokeh-mathjax.min.js") for u in urls)
+        # no math library is loaded: the browser draws MathML itself; nothing from elsewhere
+        assert not any("mathjax" in urlparse(u).path for u in urls), urls
         hosts = {urlparse(u).netloc for u in urls if not u.startswith(("data:", "blob:"))}
         assert hosts == {host}, hosts
         assert console == [] and errors == [] and failed == [], (console, errors, failed)

@@ -1,30 +1,32 @@
-"""The dashboard's input controls: each shows one state field and asks for changes to it.
+"""The left panel: a widget per state field, made from the state's parameters.
 
-A control never writes the state. It sends what the widget holds (whatever a client sent over
-the websocket: ``None``, NaN, a string, a huge number) to ``request(changes, source)``, which
-checks it on the server exactly as a link is checked (:func:`state.check_value`, then the
-cross-field :func:`state.repair`) and returns whether it was taken; a refused value puts the
-widget back on the value in use. After every update the dashboard calls :meth:`show`, which
-puts the value in use on the widget (a disabled control shows the value the design uses, e.g.
-r = p = 1 + R0), widening a slider's range when the value lies outside it.
+Plain fields get ``Widget.from_param(state.param.<field>)`` (label, range, step and value
+come from :class:`~.state.DashboardState`; the widget and the field follow each other). Three
+fields need a control of two widgets, each a small composite :class:`~panel.viewable.Viewer`
+on the store (Panel docs: ``how_to/custom_components/custom_viewer.md``):
+
+- :class:`LogSlider`: the inertia ratio R0 on a log10 slider;
+- :class:`OptionalNumber`: "from the design" (checkbox) or a number (slider): ``slow_r``,
+  ``fast_H``;
+- :class:`LimitOrOff`: "no torque limit" (checkbox, inf) or a limit (slider).
+
+A browser's value is checked twice on the server: at the websocket, before the widget takes it
+(:func:`compat.guard_client_changes` with :func:`state.check_value`: ``None``, NaN, a string, a
+huge number are refused with a notice and the widget is sent its value again), and by the
+state's parameter itself. The cross-field check (:func:`state.settle`) is the store's.
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import numbers
-from typing import Callable
 
 import panel as pn
 import param
 from bokeh.models import CustomJSTickFormatter
 
 from .compat import guard_client_changes, skip_server_debounce
+from .state import check_value, value_text
 
-#: request(changes, source) -> bool: True when every change was taken.
-Request = Callable[[dict, str], bool]
-#: refuse(source, message): a value that cannot even be asked for (an event on a disabled control).
-Refuse = Callable[[str, str], None]
 SLIDER_WIDTH = 290
 
 #: The slider's value text: ``decimals`` digits after the point, or 3 significant digits in
@@ -37,6 +39,10 @@ if (a < 0.5 * Math.pow(10, -decimals) || a >= 1e5) {
 }
 return tick.toFixed(decimals);
 """
+#: Digits shown after the point, per slider field.
+DECIMALS = {"err_JL": 2, "err_JM": 2, "err_Ks": 2, "backlash": 3, "ref_step": 2,
+            "disturbance_step": 2, "disturbance_time": 1, "t_end": 1, "fast_cutoff_ratio": 1,
+            "sample_time": 3, "torque_limit": 2, "slow_r": 2, "fast_H": 3}
 
 
 def value_format(decimals: int) -> CustomJSTickFormatter:
@@ -65,6 +71,8 @@ def clean(v):
 def refusal(prop: str, raw, why: str) -> str:
     """The notice text for a refused client change (:func:`compat.guard_client_changes`)."""
     if prop in ("value", "value_throttled", "active"):
+        if raw is None:
+            return f"the value {why}"
         big = isinstance(raw, int) and abs(raw) >= 1e15       # str() fails above 4,300 digits
         text = f"a {int(raw.bit_length() * 0.30103) + 1}-digit number" if big else str(raw)[:40]
         return f"{text!r} {why}"
@@ -87,287 +95,307 @@ def show_on_slider(slider, value: float, soft: tuple[float, float]) -> None:
         slider.param.update(**changes)
 
 
-class Control(pn.viewable.Viewer):
-    """One field (or two, for a switch + slider pair) shown and asked for by its widgets."""
+class Formats:
+    """The slider formatters of one page, one per number of decimals (shared by its sliders:
+    a Bokeh model may be referenced by any number of models of its document)."""
 
-    def __init__(self, state, request: Request, refuse: Refuse, label: str, **params):
+    def __init__(self):
+        self._made: dict = {}
+
+    def value(self, decimals: int) -> CustomJSTickFormatter:
+        if decimals not in self._made:
+            self._made[decimals] = value_format(decimals)
+        return self._made[decimals]
+
+    def log(self) -> CustomJSTickFormatter:
+        if "log" not in self._made:
+            self._made["log"] = log_format()
+        return self._made["log"]
+
+
+def _guard(store, widget, label: str, check=None, field: str | None = None):
+    """Handle the widget's changes at once, and refuse at the websocket what it cannot take
+    (a notice names the control, why, and the value ``field`` keeps)."""
+    skip_server_debounce(widget)
+    why = "is not one of the choices" if hasattr(widget, "options") else \
+        "is not a value this control takes"
+
+    def refused(prop, raw, reason=why):
+        kept = "" if field is None else f"; kept {value_text(getattr(store.state, field))}"
+        store.refuse(label, refusal(prop, raw, reason) + kept)
+
+    return guard_client_changes(widget, refused, check)
+
+
+def plain(store, name: str, **kw):
+    """The widget of a plain field: ``Widget.from_param(state.param[name])``, guarded.
+
+    A boolean gets a checkbox, a selector radio buttons, a number a number input (its
+    ``start``/``end`` the field's bounds). Sliders are :class:`FieldSlider`.
+    """
+    state = store.state
+    p = state.param[name]
+    label = kw.pop("label", p.label)
+    if isinstance(p, param.Boolean):
+        widget = pn.widgets.Checkbox.from_param(p, label=label, **kw)
+    elif isinstance(p, param.Selector):
+        widget = pn.widgets.RadioButtonGroup.from_param(p, **kw)
+    else:
+        lo, hi = p.bounds
+        widget = pn.widgets.FloatInput.from_param(p, label=label, start=lo, end=hi, **kw)
+    if "description" in widget.param:        # no tooltip from the parameter's doc
+        widget.description = None
+    return _guard(store, widget, label, lambda v: _checked(name, v), name)
+
+
+def _checked(name: str, v):
+    """``v`` as it came, if the field takes it (:func:`state.check_value`), else ValueError."""
+    check_value(name, v)
+    return v
+
+
+class _Composite(pn.viewable.Viewer):
+    """A control of two widgets for one field; it sets the field, the store settles it."""
+
+    def __init__(self, store, name: str, label: str, **params):
         super().__init__(**params)
-        self.state, self._request, self._refuse = state, request, refuse
-        self.label = label
-        self._in_use: dict = {}
+        self.store, self.field, self.label = store, name, label
         self._quiet = False
+        store.state.param.watch(lambda event: self.show(), name)
 
-    def _bind(self, widget, handler):
-        skip_server_debounce(widget)
-        guard_client_changes(widget, lambda prop, raw: self._refused(
-            refusal(prop, raw, "is not one of the choices" if hasattr(widget, "options")
-                    else "is not a value this control takes")))
+    def _watch(self, widget, handler, check=None):
+        _guard(self.store, widget, self.label, check, self.field)
         widget.param.watch(lambda event: None if self._quiet else handler(event.new), "value")
         return widget
 
-    def _ask(self, changes: dict) -> None:
-        if not self._request(changes, self.label):
-            self.show(self._in_use)
+    def _set(self, value) -> None:
+        """Ask for ``value``; a value the state refuses leaves it as it was, with a notice."""
+        try:
+            value = check_value(self.field, value)
+            self.store.state.param.update(**{self.field: value})
+        except ValueError as exc:
+            self.store.refuse(self.label, f"{str(value)[:40]!r} refused: {exc}")
+        self.show()
 
     def _refused(self, message: str) -> None:
-        self._refuse(self.label, message)
-        self.show(self._in_use)
+        self.store.refuse(self.label, message)
+        self.show()
 
-    @contextlib.contextmanager
-    def _showing(self, in_use):
-        self._in_use = dict(in_use or {})
+    def show(self) -> None:
+        """Put the field's value (or, for a design default, the value in use) on the widgets."""
         self._quiet = True
         try:
-            yield
+            self._show()
         finally:
             self._quiet = False
 
-    def show(self, in_use: dict | None = None) -> None:
-        """Put the state's value (or, for a design default, the value in use) on the widgets."""
-        raise NotImplementedError
 
+class FieldSlider(_Composite):
+    """A slider for a number field, its range, step and label from the field's parameter.
 
-class NumberSlider(Control):
-    """A slider for a number field; its range widens to show a value set by a link or a file."""
+    Not ``Widget.from_param``: a slider's value carries the floating-point noise of its steps
+    (-0.09000000000000002); linked to the field, that noise would enter the state and the URL,
+    and the server's cleaned value, sent back to the browser, can arrive after the next key
+    press and undo it. So the widget keeps what the browser sent and the field gets the value
+    without the noise (:func:`clean`); the widget is sent a value only when the field moves
+    beyond that noise (a link, a file, a refused change). The range widens to show a value
+    outside it.
+    """
 
-    def __init__(self, state, request, refuse, name, *, soft, step, decimals, label=None):
-        p = state.param[name]
-        super().__init__(state, request, refuse, label or p.label)
-        self.field, self.soft = name, soft
-        self.widget = self._bind(pn.widgets.FloatSlider(
-            label=self.label, start=soft[0], end=soft[1], step=step, format=value_format(decimals),
-            value=min(max(getattr(state, name), soft[0]), soft[1]), width=SLIDER_WIDTH),
-            lambda v: self._ask({self.field: clean(v)}))
+    def __init__(self, store, formats: Formats, name: str):
+        p = store.state.param[name]
+        super().__init__(store, name, p.label)
+        self.soft = p.softbounds
+        value = getattr(store.state, name)
+        self.widget = self._watch(pn.widgets.FloatSlider(
+            label=self.label, start=self.soft[0], end=self.soft[1], step=p.step,
+            format=formats.value(DECIMALS[name]), value=value, width=SLIDER_WIDTH),
+            lambda v: self._set(clean(v)), check=lambda v: _checked(name, v))
+        self.show()
 
-    def show(self, in_use=None):
-        with self._showing(in_use):
-            show_on_slider(self.widget, getattr(self.state, self.field), self.soft)
+    def _show(self):
+        show_on_slider(self.widget, getattr(self.store.state, self.field), self.soft)
 
     def __panel__(self):
         return self.widget
 
 
-class LogSlider(Control):
+class LogSlider(_Composite):
     """The inertia ratio R0 on a log10 slider (3 significant digits, eq. (5))."""
 
-    def __init__(self, state, request, refuse, name="inertia_ratio", *, step=0.01):
-        super().__init__(state, request, refuse, "Inertia ratio R0 (log scale)")
-        self.field = name
-        lo, hi = state.param[name].bounds
+    def __init__(self, store, formats: Formats, name="inertia_ratio", *, step=0.01):
+        super().__init__(store, name, "Inertia ratio R0 (log scale)")
+        lo, hi = store.state.param[name].bounds
         self.soft = (math.log10(lo), math.log10(hi))
-        self.widget = self._bind(pn.widgets.FloatSlider(
+        self.widget = self._watch(pn.widgets.FloatSlider(
             label=self.label, start=self.soft[0], end=self.soft[1], step=step,
-            format=log_format(), value=math.log10(getattr(state, name)), width=SLIDER_WIDTH),
-            self._changed)
+            format=formats.log(), value=math.log10(getattr(store.state, name)),
+            width=SLIDER_WIDTH), self._changed, check=_finite_number)
 
     def _changed(self, v):
-        if _finite(v):
-            v = float(f"{10 ** min(max(float(v), -300.0), 300.0):.3g}")
-        self._ask({self.field: v})
+        self._set(float(f"{10 ** min(max(float(v), -300.0), 300.0):.3g}"))
 
-    def show(self, in_use=None):
-        with self._showing(in_use):
-            show_on_slider(self.widget, math.log10(getattr(self.state, self.field)), self.soft)
+    def _show(self):
+        show_on_slider(self.widget, math.log10(getattr(self.store.state, self.field)), self.soft)
 
     def __panel__(self):
         return self.widget
 
 
-class OptionalNumber(Control):
+class OptionalNumber(_Composite):
     """A number that may be left to the design: a checkbox ("from the design") and a slider.
 
     While the checkbox is on the slider is disabled and shows the value the design uses
-    (``in_use[name]``), e.g. the slow observer's r = p = 1 + R0 (eq. 38).
+    (``store.in_use[name]``), e.g. the slow observer's r = p = 1 + R0 (eq. 38).
     """
 
-    def __init__(self, state, request, refuse, name, *, auto_label, label, soft, step,
-                 decimals):
-        super().__init__(state, request, refuse, label)
-        self.field, self.soft = name, soft
-        value = getattr(state, name)
-        self.auto = self._bind(pn.widgets.Checkbox(label=auto_label, value=value is None),
-                               self._auto_changed)
-        self.slider = self._bind(pn.widgets.FloatSlider(
-            label=label, start=soft[0], end=soft[1], step=step, format=value_format(decimals),
-            value=soft[0] if value is None else min(max(value, soft[0]), soft[1]),
-            disabled=value is None, width=SLIDER_WIDTH), self._slider_changed)
+    def __init__(self, store, formats: Formats, name, *, auto_label, label):
+        super().__init__(store, name, label)
+        p = store.state.param[name]
+        self.soft = p.softbounds
+        value = getattr(store.state, name)
+        self.auto = self._watch(pn.widgets.Checkbox(label=auto_label, value=value is None),
+                                self._auto_changed)
+        self.slider = self._watch(pn.widgets.FloatSlider(
+            label=label, start=self.soft[0], end=self.soft[1], step=p.step,
+            format=formats.value(DECIMALS[name]),
+            value=self.soft[0] if value is None else min(max(value, self.soft[0]), self.soft[1]),
+            disabled=value is None, width=SLIDER_WIDTH), self._slider_changed,
+            check=lambda v: _checked(name, v))
+        store.param.watch(lambda event: self.show(), "in_use")
+        self.show()
 
     def _auto_changed(self, on):
         if on is True:
-            self._ask({self.field: None})
+            self._set(None)
         elif on is False:
-            self._ask({self.field: clean(self.slider.value)})
+            self._set(clean(self.slider.value))
         else:
             self._refused(f"{on!r} is not on or off")
 
     def _slider_changed(self, v):
-        if getattr(self.state, self.field) is None:
+        if getattr(self.store.state, self.field) is None:
             self._refused(f"{v!r} refused: the slider is off while "
                           f"'{self.auto.label}' is checked")
         else:
-            self._ask({self.field: clean(v)})
+            self._set(clean(v))
 
-    def show(self, in_use=None):
-        with self._showing(in_use):
-            value = getattr(self.state, self.field)
-            auto = value is None
-            shown = self._in_use.get(self.field) if auto else value
-            self.auto.value = auto
-            self.slider.disabled = auto
-            if shown is not None:
-                show_on_slider(self.slider, shown, self.soft)
+    def _show(self):
+        value = getattr(self.store.state, self.field)
+        auto = value is None
+        shown = self.store.in_use.get(self.field) if auto else value
+        self.auto.value = auto
+        self.slider.disabled = auto
+        if shown is not None:
+            show_on_slider(self.slider, shown, self.soft)
 
     def __panel__(self):
         return pn.Column(self.auto, self.slider, margin=0)
 
 
-class LimitOrOff(Control):
+class LimitOrOff(_Composite):
     """The torque limit: a checkbox "no torque limit" and a slider (off means inf)."""
 
-    def __init__(self, state, request, refuse, name="torque_limit", *, soft=(0.2, 5.0),
-                 step=0.05, decimals=2):
-        super().__init__(state, request, refuse, "Torque limit ±")
-        self.field, self.soft = name, soft
-        value = getattr(state, name)
+    def __init__(self, store, formats: Formats, name="torque_limit"):
+        p = store.state.param[name]
+        super().__init__(store, name, p.label)
+        self.soft = p.softbounds
+        value = getattr(store.state, name)
         off = math.isinf(value)
-        self.off = self._bind(pn.widgets.Checkbox(label="no torque limit", value=off),
-                              self._off_changed)
-        self._parked = 1.2 if off else min(max(value, soft[0]), soft[1])   # shown while off
-        self.slider = self._bind(pn.widgets.FloatSlider(
-            label=self.label, start=soft[0], end=soft[1], step=step, format=value_format(decimals),
-            value=self._parked, disabled=off, width=SLIDER_WIDTH), self._slider_changed)
+        self.off = self._watch(pn.widgets.Checkbox(label="no torque limit", value=off),
+                               self._off_changed)
+        self._parked = 1.2 if off else min(max(value, self.soft[0]), self.soft[1])  # while off
+        self.slider = self._watch(pn.widgets.FloatSlider(
+            label=self.label, start=self.soft[0], end=self.soft[1], step=p.step,
+            format=formats.value(DECIMALS[name]), value=self._parked, disabled=off,
+            width=SLIDER_WIDTH), self._slider_changed, check=_finite_number)
+        self.show()
 
     def _off_changed(self, off):
         if off is True:
-            self._ask({self.field: math.inf})
+            self._set(math.inf)
         elif off is False:
-            self._ask({self.field: clean(self.slider.value)})
+            self._set(clean(self.slider.value))
         else:
             self._refused(f"{off!r} is not on or off")
 
     def _slider_changed(self, v):
-        if math.isinf(getattr(self.state, self.field)):
+        if math.isinf(getattr(self.store.state, self.field)):
             self._refused(f"{v!r} refused: the slider is off while 'no torque limit' is checked")
-        elif not _finite(v):            # inf on the slider is not "off": that is the checkbox
-            self._refused(f"{str(v)[:40]!r} is not a finite number (the limit is switched off "
-                          "with 'no torque limit')")
         else:
-            self._ask({self.field: clean(v)})
+            self._set(clean(v))
 
-    def show(self, in_use=None):
-        with self._showing(in_use):
-            value = getattr(self.state, self.field)
-            off = math.isinf(value)
-            self.off.value = off
-            updates = {"disabled": off, "show_value": not off,
-                       "label": f"{self.label} (off)" if off else self.label}
-            self.slider.param.update(**{k: v for k, v in updates.items()
-                                        if getattr(self.slider, k) != v})
-            if not off:
-                show_on_slider(self.slider, value, self.soft)
-                self._parked = value
-            elif not same(self.slider.value, self._parked):   # a value sent to the off slider
-                self.slider.value = self._parked
+    def _show(self):
+        value = getattr(self.store.state, self.field)
+        off = math.isinf(value)
+        self.off.value = off
+        updates = {"disabled": off, "show_value": not off,
+                   "label": f"{self.label} (off)" if off else self.label}
+        self.slider.param.update(**{k: v for k, v in updates.items()
+                                    if getattr(self.slider, k) != v})
+        if not off:
+            show_on_slider(self.slider, value, self.soft)
+            self._parked = value
+        elif not same(self.slider.value, self._parked):   # a value sent to the off slider
+            self.slider.value = self._parked
 
     def __panel__(self):
         return pn.Column(self.off, self.slider, margin=0)
 
 
-class NumberInput(Control):
-    """A typed number (spinner) for a field without a natural slider range."""
-
-    def __init__(self, state, request, refuse, name, *, step=None, width=120, label=None):
-        p = state.param[name]
-        super().__init__(state, request, refuse, label or p.label)
-        self.field = name
-        self.widget = self._bind(pn.widgets.FloatInput(
-            label=self.label, value=getattr(state, name), start=p.bounds[0], end=p.bounds[1],
-            step=step or 0.1, width=width), lambda v: self._ask({self.field: clean(v)}))
-
-    def show(self, in_use=None):
-        with self._showing(in_use):
-            value = getattr(self.state, self.field)
-            if not same(self.widget.value, value):
-                self.widget.value = value
-
-    def __panel__(self):
-        return self.widget
+def _finite_number(v):
+    """A slider value a composite control takes: a finite number (inf on the torque slider is
+    not "off": that is the checkbox)."""
+    if not _finite(v):
+        raise ValueError(f"{v!r} is not a finite number")
+    return float(v)
 
 
-class Choice(Control):
-    """A field with a few values: radio buttons, or a checkbox for a boolean."""
-
-    def __init__(self, state, request, refuse, name, *, options=None, label=None):
-        p = state.param[name]
-        super().__init__(state, request, refuse, label or p.label)
-        self.field = name
-        if isinstance(p, param.Boolean):
-            widget = pn.widgets.Checkbox(label=self.label, value=getattr(state, name))
-        else:
-            widget = pn.widgets.RadioButtonGroup(options=options or list(p.objects),
-                                                 value=getattr(state, name))
-        self.widget = self._bind(widget, lambda v: self._ask({self.field: v}))
-
-    def show(self, in_use=None):
-        with self._showing(in_use):
-            value = getattr(self.state, self.field)
-            if self.widget.value != value:
-                self.widget.value = value
-
-    def __panel__(self):
-        return self.widget
-
-
-#: Sliders of plain number fields: field -> (soft range, step, decimals shown).
-SLIDERS = {
-    "err_JL": ((-0.5, 0.5), 0.01, 2), "err_JM": ((-0.5, 0.5), 0.01, 2),
-    "err_Ks": ((-0.5, 0.5), 0.01, 2), "backlash": ((0.0, 0.1), 0.001, 3),
-    "ref_step": ((-2.0, 2.0), 0.05, 2), "disturbance_step": ((-2.0, 2.0), 0.05, 2),
-    "disturbance_time": ((0.0, 100.0), 0.5, 1), "t_end": ((5.0, 200.0), 1.0, 1),
-    "fast_cutoff_ratio": ((2.0, 100.0), 1.0, 1), "sample_time": ((0.0, 0.2), 0.005, 3),
-}
-
-
-class Controls(pn.viewable.Viewer):
-    """Every control of the left panel (and the view switch), built on one state.
+class ControlsView(pn.viewable.Viewer):
+    """Every control of the left panel, built on one store.
 
     Parameters
     ----------
-    state : DashboardState
-    request : callable
-        ``request(changes, source) -> bool`` (the dashboard's one way in).
-    refuse : callable
-        ``refuse(source, message)``: a notice for an event that cannot be asked for.
+    store : Store
+        Its state is what the controls show and set.
+
+    Attributes
+    ----------
+    items : dict
+        Field -> its widget or composite control (``view``: the header's switch).
     """
 
-    def __init__(self, state, request: Request, refuse: Refuse, **params):
+    def __init__(self, store, **params):
         super().__init__(**params)
-        args = (state, request, refuse)
-        c = {"inertia_ratio": LogSlider(*args)}
-        for name, (soft, step, decimals) in SLIDERS.items():
-            c[name] = NumberSlider(*args, name, soft=soft, step=step, decimals=decimals)
-        c["torque_limit"] = LimitOrOff(*args)
-        c["slow_r"] = OptionalNumber(*args, "slow_r", auto_label="slow r = p = 1 + R0 (eq. 38)",
-                                     label="slow observer r", soft=(0.1, 20.0), step=0.05,
-                                     decimals=2)
-        c["fast_H"] = OptionalNumber(*args, "fast_H",
+        f = Formats()
+        c = {"inertia_ratio": LogSlider(store, f)}
+        for name in ("err_JL", "err_JM", "err_Ks", "backlash", "ref_step", "disturbance_step",
+                     "disturbance_time", "t_end", "fast_cutoff_ratio", "sample_time"):
+            c[name] = FieldSlider(store, f, name)
+        c["torque_limit"] = LimitOrOff(store, f)
+        c["slow_r"] = OptionalNumber(store, f, "slow_r",
+                                     auto_label="slow r = p = 1 + R0 (eq. 38)",
+                                     label="slow observer r")
+        c["fast_H"] = OptionalNumber(store, f, "fast_H",
                                      auto_label="H from the indices (Hori: 0.8√5 = 1.789)",
-                                     label="fast design H", soft=(1.05, 4.0), step=0.01,
-                                     decimals=3)
+                                     label="fast design H")
         for name in ("J_total", "K_s"):
-            c[name] = NumberInput(*args, name)
+            c[name] = plain(store, name, step=0.1, width=120)
         for name in ("gamma1", "gamma2", "gamma3"):
-            c[name] = NumberInput(*args, name, step=0.05, width=90)
-        c["anti_windup"] = Choice(*args, "anti_windup")
-        c["reference_path"] = Choice(*args, "reference_path",
-                                     options={"PI": "pi", "I-P (no PI zero)": "ip"})
-        c["view"] = Choice(*args, "view")
+            c[name] = plain(store, name, step=0.05, width=90)
+        c["anti_windup"] = plain(store, "anti_windup")
+        c["reference_path"] = plain(store, "reference_path",
+                                    options={"PI": "pi", "I-P (no PI zero)": "ip"})
+        c["view"] = plain(store, "view")
         self.items = c
 
-    def show(self, in_use: dict) -> None:
-        """Show the state (and the design's values in use) on every control."""
-        for control in self.items.values():
-            control.show(in_use)
+    def widgets(self) -> list:
+        """Every widget of the controls (a composite's two included)."""
+        out = []
+        for c in self.items.values():
+            out += [w for w in (getattr(c, k, None) for k in ("widget", "auto", "off", "slider"))
+                    if w is not None] if isinstance(c, _Composite) else [c]
+        return out
 
     def __panel__(self):
         c = self.items

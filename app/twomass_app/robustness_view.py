@@ -20,7 +20,7 @@ import twomass as tm
 from .compat import guard_client_changes
 from .controls import refusal, same
 from .jobs import MAPS, Busy, MapJob
-from .state import value_text
+from .state import FIELDS, value_text
 
 OBSERVERS = ("fast", "slow")
 AXES = {"err_JL": "load inertia error", "err_JM": "motor inertia error",
@@ -106,15 +106,15 @@ def map_image(m: tm.RobustnessMap, observer: str, metric: str) -> np.ndarray:
 
 
 class RobustnessView(pn.viewable.Viewer):
-    """Controls, progress and the two heat maps; ``load(changes)`` applies a clicked cell.
-
-    ``refuse(source, message)`` reports a refused control value (default: the status line).
+    """Controls, progress and the two heat maps of the store's state; ``load(changes)``
+    applies a clicked cell. It follows the state: the marker of the current settings moves,
+    and a map computed for other settings says so.
     """
 
-    def __init__(self, state, load, refuse=None, **params):
+    def __init__(self, store, load, **params):
         super().__init__(**params)
-        self.state, self.load = state, load
-        self.refuse = refuse or (lambda source, message: self._say(f"{source}: {message}"))
+        self.store, self.state, self.load = store, store.state, load
+        self.refuse = store.refuse
         self.map: tm.RobustnessMap | None = None
         self._base: tm.Scenario | None = None     # the settings the map was computed for
         self.axis = pn.widgets.Select(label="Model-error axis", options={v: k for k, v in AXES.items()},
@@ -149,6 +149,7 @@ class RobustnessView(pn.viewable.Viewer):
                                         low_color="#440154")
         self._images = {}
         self.figs = {o: self._figure(o) for o in OBSERVERS}
+        self.state.param.watch(lambda *events: self.follow_state(), list(FIELDS))
 
     def _figure(self, o):
         f = figure(title=f"{o} observer", height=360, sizing_mode="stretch_width",

@@ -42,10 +42,33 @@ _CHOICES = {"view": VIEWS, **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
 
-def _number(name, label, doc, soft=None, step=None):
+class Field(param.Number):
+    """A number field of the state: finite, inside its bounds, never a bool.
+
+    The state is the last check of every way in (a widget from ``Widget.from_param``, a link,
+    a file): a value it refuses raises ``ValueError`` and the state keeps its value.
+    ``allow_inf`` lets ``+inf`` through (the torque limit switched off).
+    """
+
+    __slots__ = ["allow_inf"]
+
+    def __init__(self, default=0.0, *, allow_inf=False, **params):
+        self.allow_inf = allow_inf
+        super().__init__(default=default, **params)
+
+    def _validate_value(self, value, allow_None):
+        if isinstance(value, bool):
+            raise ValueError(f"{self.name} takes a number, not {value!r}")
+        if (isinstance(value, numbers.Real) and not math.isfinite(value)
+                and not (self.allow_inf and value == math.inf)):
+            raise ValueError(f"{self.name} must be finite, not {value!r}")
+        super()._validate_value(value, allow_None)
+
+
+def _number(name, label, doc, soft=None, step=None, **params):
     lo, hi = BOUNDS[name]
-    return param.Number(getattr(_DEFAULT, name), bounds=(lo, hi), softbounds=soft, step=step,
-                        label=label, doc=doc)
+    return Field(getattr(_DEFAULT, name), bounds=(lo, hi), softbounds=soft, step=step,
+                 label=label, doc=doc, **params)
 
 
 class DashboardState(param.Parameterized):
@@ -54,14 +77,17 @@ class DashboardState(param.Parameterized):
     inertia_ratio = _number("inertia_ratio", "Inertia ratio R0 = J_L/J_M", "eq. (5)")
     J_total = _number("J_total", "J_M + J_L", "total inertia (eq. 1)")
     K_s = _number("K_s", "Shaft stiffness K_s", "eq. (2)")
-    err_JM = _number("err_JM", "Motor inertia error", "real = nominal (1 + err)", step=0.01)
-    err_JL = _number("err_JL", "Load inertia error", "real = nominal (1 + err)", step=0.01)
-    err_Ks = _number("err_Ks", "Shaft stiffness error", "real = nominal (1 + err)", step=0.01)
+    err_JM = _number("err_JM", "Motor inertia error", "real = nominal (1 + err)",
+                     soft=(-0.5, 0.5), step=0.01)
+    err_JL = _number("err_JL", "Load inertia error", "real = nominal (1 + err)",
+                     soft=(-0.5, 0.5), step=0.01)
+    err_Ks = _number("err_Ks", "Shaft stiffness error", "real = nominal (1 + err)",
+                     soft=(-0.5, 0.5), step=0.01)
     backlash = _number("backlash", "Backlash b (±)", "dead zone of the shaft twist",
                        soft=(0.0, 0.1), step=0.001)
-    torque_limit = param.Number(_DEFAULT.torque_limit, bounds=(BOUNDS["torque_limit"][0], math.inf),
-                                softbounds=(0.2, 5.0), step=0.05, label="Torque limit",
-                                doc="±limit of T_M; inf = off")
+    torque_limit = Field(_DEFAULT.torque_limit, bounds=(BOUNDS["torque_limit"][0], math.inf),
+                         allow_inf=True, softbounds=(0.2, 5.0), step=0.05, label="Torque limit ±",
+                         doc="±limit of T_M; inf = off")
     ref_step = _number("ref_step", "Speed reference step", "at t = 0", soft=(-2, 2), step=0.05)
     disturbance_step = _number("disturbance_step", "Load torque step", "T_L", soft=(-2, 2),
                                step=0.05)
@@ -69,14 +95,14 @@ class DashboardState(param.Parameterized):
     t_end = _number("t_end", "Simulated time", "s", soft=(5, 200), step=1.0)
     fast_cutoff_ratio = _number("fast_cutoff_ratio", "Fast observer cut-off / ω_r",
                                 "ω_o = ratio · ω_r (eq. 3)", soft=(2, 100), step=1.0)
-    slow_r = param.Number(None, allow_None=True, bounds=BOUNDS["slow_r"], softbounds=(0.1, 20),
-                          step=0.05, label="Slow observer r", doc="None: r = p = 1 + R0 (eq. 38)")
+    slow_r = Field(None, allow_None=True, bounds=BOUNDS["slow_r"], softbounds=(0.1, 20),
+                   step=0.05, label="Slow observer r", doc="None: r = p = 1 + R0 (eq. 38)")
     anti_windup = param.Boolean(False, label="Anti-windup")
     sample_time = _number("sample_time", "Controller sample time", "0 = continuous",
                           soft=(0, 0.2), step=0.005)
-    fast_H = param.Number(None, allow_None=True, bounds=BOUNDS["fast_H"], softbounds=(1.05, 4),
-                          step=0.01, label="Fast design resonance ratio H",
-                          doc="None: from the indices (Hori's 0.8√5, eq. 20); √5 = Yuki")
+    fast_H = Field(None, allow_None=True, bounds=BOUNDS["fast_H"], softbounds=(1.05, 4),
+                   step=0.01, label="Fast design resonance ratio H",
+                   doc="None: from the indices (Hori's 0.8√5, eq. 20); √5 = Yuki")
     gamma1 = _number("gamma1", "Target γ1", "Manabe: 2.5 (eqs. 17, 32)", soft=(1.5, 5), step=0.05)
     gamma2 = _number("gamma2", "Target γ2", "Manabe: 2 (eqs. 18, 33)", soft=(1.5, 5), step=0.05)
     gamma3 = _number("gamma3", "Target γ3", "Manabe: 2 (eqs. 19, 34)", soft=(1.5, 5), step=0.05)
@@ -299,6 +325,38 @@ def fit_work(values: dict) -> tuple[dict, list[str]]:
             notes.append(f"{k} {value_text(values[k])} does not fit in t_end = "
                          f"{value_text(t)} s; using {value_text(out[k])}")
     return out, notes
+
+
+def settle(values: dict, fallback: dict, source: str) -> tuple[dict, list[str]]:
+    """The one repair path of the app: links, files, presets, map cells and widget events.
+
+    ``values`` (each field valid on its own) is repaired against ``fallback`` (the state as it
+    was, a valid combination; :func:`repair`), then fitted to the dashboard's work budget
+    (:func:`fit_work`).
+
+    Parameters
+    ----------
+    values : dict
+        Every field of :data:`FIELDS`.
+    fallback : dict
+        Every field of :data:`FIELDS`, a valid Scenario.
+    source : str
+        What asked, for the notices (``"In the link"``, a control's label).
+
+    Returns
+    -------
+    values, notices : dict, list of str
+        The values to set (``fallback`` when even the repaired values do not fit) and one
+        notice per field set back or reduced, each starting with ``source``.
+    """
+    repaired, refused = repair(values, fallback)
+    notices = [f"{source}: {k}={value_text(values[k])} refused: {why}; kept "
+               f"{value_text(fallback[k])}" for k, why in refused]
+    try:
+        repaired, reduced = fit_work(repaired)
+    except ValueError as exc:
+        repaired, reduced = dict(fallback), [f"refused ({exc}); nothing changed"]
+    return repaired, notices + [f"{source}: {n}" for n in reduced]
 
 
 def parse_query(query) -> tuple[dict, list[str]]:

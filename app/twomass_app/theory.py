@@ -2,10 +2,9 @@ r"""The "Theory" tab: model, both Manabe-polynomial designs, the paper's values 
 
 Equation numbers are those of Hori, "Comparison of Torsional Vibration Controls based on
 the Fast and Slow Disturbance Observers" (../shared/paper/hori-fast-slow-dob.txt); steps the
-paper omits are marked *derivation* and carry no number. Equations are TeX rendered in the
-browser by MathJax as SVG: the MathJax bundle is BokehJS's own ``bokeh-mathjax.min.js``,
-served by the Panel server from ``/static/js`` (no CDN, no web fonts). The app must load it
-explicitly with ``pn.extension('mathjax')``.
+paper omits are marked *derivation* and carry no number. Equations are written in TeX and
+turned into MathML on the server (:mod:`.mathml`), which the browser draws itself: no math
+library is loaded with the page, and opening the tab typesets nothing.
 
 :func:`paper_values` is the table of printed values versus values computed live by
 twomass; the errata are ``docs/errata.md`` (single source), read at run time as the package's
@@ -22,6 +21,8 @@ from pathlib import Path
 import numpy as np
 
 import twomass as tm
+
+from . import mathml
 
 __all__ = ["ERRATA", "SECTIONS", "errata_markdown", "paper_values", "theory_panel",
            "values_table_html"]
@@ -176,7 +177,7 @@ def errata_markdown(path: Path | None = None) -> str:
 
 
 # -- the text ---------------------------------------------------------------------------------
-# Each section is HTML with TeX: \( ... \) inline, $$ ... $$ display (MathJax's FindTeX).
+# Each section is HTML with TeX: \( ... \) inline, $$ ... $$ display (mathml.render).
 SECTIONS: list[tuple[str, str]] = [
     ("Model: the two-mass system", r"""
 <p>Motor \(J_{M0}\) and load \(J_L\) coupled by a shaft of stiffness \(K_s\) (Figs. 2, 3); twomass
@@ -301,12 +302,11 @@ th { background: #f2f2f2; }
 td.num { font-family: ui-monospace, monospace; }
 tr.warn td { background: #fff3cd; }
 tr.bad td { background: #f8d7da; }
-mjx-container[display="true"] { overflow-x: auto; overflow-y: hidden; }
 """
 
 
 def theory_panel(R0: float = 1.0):
-    """The Theory tab (a ``pn.Column``; needs ``pn.extension('mathjax')`` in the app).
+    """The Theory tab (a ``pn.Column``).
 
     Parameters
     ----------
@@ -324,8 +324,9 @@ def theory_panel(R0: float = 1.0):
     for title, body in SECTIONS:
         items.append(pn.pane.Markdown(f"### {title}", sizing_mode="stretch_width",
                                       margin=(10, 10, 0, 10)))
-        items.append(pn.pane.HTML(body.strip(), disable_math=False, stylesheets=[_CSS],
-                                  sizing_mode="stretch_width", css_classes=["theory-math"]))
+        items.append(pn.pane.HTML(mathml.render(body.strip()), disable_math=True,
+                                  stylesheets=[_CSS, mathml.CSS], sizing_mode="stretch_width",
+                                  css_classes=["theory-math"]))
     try:
         table = values_table_html(paper_values(R0))
     except (ValueError, ArithmeticError) as exc:      # twomass refused: say so, keep the tab

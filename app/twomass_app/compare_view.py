@@ -1,0 +1,161 @@
+"""The Compare tab: per observer a gains table and four tabs of figures, side by side.
+
+Each view takes the store and follows it (Panel's store-and-views pattern): a new result
+(``Store.results``) is assigned to the sources in place, inside ``pn.io.hold()``, so the page
+gets it in one message. Only what is on screen is sent: a tab's figures are built when the tab
+is first shown, and its data is sent when it is shown after a change.
+"""
+from __future__ import annotations
+
+import panel as pn
+
+from .compat import guard_client_changes
+from .compute import OBSERVERS
+from .controls import refusal
+from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
+from .tables import gains_html, gains_rows, table_pane
+
+SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
+
+
+def guarded_tabs(tabs, store, label="Tabs"):
+    """``tabs`` refusing an index out of range from the browser (a notice names ``label``)."""
+    return guard_client_changes(tabs, lambda prop, raw: store.refuse(
+        label, refusal(prop, raw, f"is not a tab (0 to {len(tabs) - 1})")))
+
+
+class GainsView(pn.viewable.Viewer):
+    """The gains, metrics and verdict table of one observer."""
+
+    def __init__(self, store, observer: str, **params):
+        super().__init__(**params)
+        self.store, self.observer = store, observer
+        self.pane = table_pane(name=f"gains_{observer}")
+        store.param.watch(lambda event: self._show(event.new), "results")
+        self._show(store.results)
+
+    def _show(self, res) -> None:
+        if res is None:
+            return
+        o = self.observer
+        self.pane.object = gains_html(o, gains_rows(res.gains[o], res.metrics[o],
+                                                    res.metrics["pi"], res.verdict[o],
+                                                    res.notes[o]))
+
+    def __panel__(self):
+        return self.pane
+
+
+class ObserverColumn(pn.viewable.Viewer):
+    """One observer's gains table and tabs of figures.
+
+    Parameters
+    ----------
+    store : Store
+    observer : {"fast", "slow"}
+    ranges : dict
+        Ranges shared with the other column (``figures.shared_ranges``).
+    """
+
+    def __init__(self, store, observer: str, ranges: dict, **params):
+        super().__init__(**params)
+        self.store, self.observer = store, observer
+        self.figs = ObserverFigures(observer, ranges)
+        self.gains = GainsView(store, observer)
+        self.boxes = {g: pn.Column(sizing_mode="stretch_width") for g in GROUPS}
+        self.tabs = guarded_tabs(pn.Tabs(*[(name, self.boxes[g]) for name, g in
+                                           zip(SUB_TABS, GROUPS)], sizing_mode="stretch_width"),
+                                 store, f"Tabs of the {observer} observer")
+        self._pending = set(GROUPS)         # groups whose data is not sent yet
+        self._build("time")
+        self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
+                                visible=self.shown)
+
+    @property
+    def shown(self) -> bool:
+        """The column is on screen (the view switch: both, fast or slow)."""
+        return self.store.state.view in ("both", self.observer)
+
+    def _build(self, group: str) -> None:
+        """Put a group's figures into its tab (built on first show: a small first document)."""
+        box = self.boxes[group]
+        if not box.objects:
+            box.objects = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
+
+    def new_results(self) -> None:
+        """All data are out of date: send what is on screen."""
+        self._pending = set(GROUPS)
+        self.push()
+
+    def push(self) -> None:
+        """Send the groups on screen whose data is not sent yet (the time responses always)."""
+        res = self.store.results
+        if res is None:
+            return
+        shown = {"time"} | ({GROUPS[self.tabs.active]} if self.shown else set())
+        groups = self._pending & shown
+        for g in groups:
+            self._build(g)
+        if groups:
+            self.figs.update(res, groups)
+            self._pending -= groups
+
+    def __panel__(self):
+        return self.layout
+
+
+class CompareView(pn.viewable.Viewer):
+    """The fast and the slow observer side by side; both show the same tab, and zoom together.
+
+    The view switch (``state.view``) only shows or hides a column: nothing is recomputed.
+    """
+
+    def __init__(self, store, **params):
+        super().__init__(**params)
+        self.store = store
+        ranges = shared_ranges()
+        self.ranges = RangeFitter(ranges)
+        self.columns = {o: ObserverColumn(store, o, ranges) for o in OBSERVERS}
+        fast, slow = (self.columns[o].tabs for o in OBSERVERS)
+        fast.jslink(slow, active="active", bidirectional=True)
+        for column in self.columns.values():
+            column.tabs.param.watch(self._on_tab, "active")
+        store.param.watch(self._on_results, "results")
+        store.state.param.watch(self._on_view, "view")
+        if store.results is not None:
+            self._on_results()
+
+    @property
+    def figs(self) -> dict:
+        """Observer -> its :class:`~.figures.ObserverFigures`."""
+        return {o: c.figs for o, c in self.columns.items()}
+
+    def _on_results(self, *events) -> None:
+        with pn.io.hold():
+            self.ranges.fit(self.store.results)
+            for column in self.columns.values():
+                column.new_results()
+
+    def _on_tab(self, event) -> None:
+        """Both columns show the same tab; its data is sent now if it changed while hidden."""
+        with pn.io.hold():
+            for column in self.columns.values():
+                if column.tabs.active != event.new:   # (param.trigger fires even an equal value)
+                    column.tabs.active = event.new
+                column.push()
+
+    def _on_view(self, *events) -> None:
+        with pn.io.hold():
+            for column in self.columns.values():
+                column.layout.visible = column.shown
+                column.push()
+
+    def __panel__(self):
+        return pn.Row(*self.columns.values(), sizing_mode="stretch_width")
+
+
+def _with_legend(fig):
+    legend = legend_html(fig)
+    if "<svg" not in legend:       # no named lines (the pole map keeps its Bokeh legend)
+        return [fig]
+    return [pn.pane.HTML(legend, margin=(0, 10, -6, 50)), fig]
