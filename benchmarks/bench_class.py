@@ -143,8 +143,8 @@ def heaviest_query() -> tuple[str, int, int]:
     (``twomass_app.state.MAX_RUN_STEPS``) where it has one, else twomass's ``MAX_STEPS``. A
     link beyond the cap is refused or shortened by the app, so it costs less, not more: on
     HEAD of 2026-12-16 (cap 2,000,000 steps) ``K_s = 1e6``, its bound, is refused outright and
-    the heaviest is ``t_end=1000&K_s=79700&sample_time=0.005`` (~5-6 s per update here; the
-    sampled controller costs more than continuous control, ~3.4 s).
+    the heaviest is ``t_end=1000&K_s=79700&sample_time=0.005`` (the sampled controller costs
+    more than continuous control).
     """
     import importlib
     import math

@@ -13,8 +13,7 @@
 #   MALLOC_ARENA_MAX             glibc malloc arenas                      (2)
 # A long-running server gives memory back after sessions end: Python objects come from glibc
 # malloc, which the app trims when a session ends, not from pymalloc arenas (freed only when
-# wholly empty). Measured: after 5 rounds of 15 concurrent sessions a process stays +27 MB
-# above its warm size instead of +51 MB; updates cost ~10 % more CPU.
+# wholly empty); updates cost a little more CPU. Measured figures: benchmarks/RESULTS.md.
 export PYTHONMALLOC="${PYTHONMALLOC:-malloc}" MALLOC_ARENA_MAX="${MALLOC_ARENA_MAX:-2}"
 set -eu
 # kernels compiled at image build sit in a read-only seed; numba wants a writable cache dir

@@ -261,6 +261,37 @@ def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(co
                                        "disabled", "start", "value"]
 
 
+def test_guard_client_changes_check_maps_or_refuses_the_value_panel_mapped(compat):
+    refused = []
+
+    def check(value):
+        if value > 0.9:
+            raise ValueError("above 0.9")
+        return round(value, 2)
+    slider = compat.guard_client_changes(pn.widgets.FloatSlider(start=0, end=1, value=0.5),
+                                         lambda *a: refused.append(a), check)
+    assert slider._process_property_change({"value": 0.30000000000000004}) == {"value": 0.3}
+    assert slider._process_property_change({"value": 0.95}) == {}
+    assert refused == [("value", 0.95, "above 0.9")]
+
+
+def test_client_change_takes_panels_message_path_through_the_guard(compat):
+    """What a browser's PATCH-DOC does to a widget: Bokeh property names, mapped by Panel
+    (``active`` -> ``value``), refused by :func:`guard_client_changes` like a real message."""
+    refused = []
+    radio = compat.guard_client_changes(pn.widgets.RadioButtonGroup(options=["x", "y"]),
+                                        lambda *a: refused.append(a))
+    compat.client_change(radio, active=1)
+    assert radio.value == "y" and refused == []
+    compat.client_change(radio, active=5)
+    assert radio.value == "y" and refused == [("active", 5)]
+    slider = compat.guard_client_changes(pn.widgets.FloatSlider(start=0, end=1, value=0.5),
+                                         lambda *a: refused.append(a))
+    compat.client_change(slider, value=0.25)
+    compat.client_change(slider, disabled=True)               # no browser sends it
+    assert slider.value == 0.25 and not slider.disabled and refused[-1] == ("disabled", True)
+
+
 def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
     compat.quiet_refused_client_values()
     compat.quiet_refused_client_values()                # once per process, however often called
@@ -280,7 +311,8 @@ def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
 
     r = record(ValueError("failed to validate Slider(id='p1', ...).value: expected Real"))
     assert r.exc_info is None and r.levelno == logging.WARNING
-    assert r.getMessage().startswith("refused a client value: ValueError: failed to validate Slider")
+    assert r.getMessage().startswith(
+        "refused a client value: ValueError: failed to validate Slider")
     assert "ValueError" in r.getMessage()
     from bokeh.core.serialization import UnknownReferenceError
     r = record(UnknownReferenceError("p999"))             # a model id the document lacks

@@ -232,8 +232,9 @@ def quiet_refused_client_values() -> None:
 #: the text is the same; each rewrite invalidates the page's style, and the next text drawn
 #: (setting ``ctx.font``) or computed-style read forces a full style recalculation, many per
 #: update (what they cost: benchmarks/RESULTS.md). The shim skips rewrites that change nothing
-#: (the same result by construction). Run once the document is ready (``Document.js_on_event("document_ready",
-#: ...)``). If the internal is gone, a warning is logged and nothing else changes.
+#: (the same result by construction). Run once the document is ready
+#: (``Document.js_on_event("document_ready", ...)``). If the internal is gone, a warning is
+#: logged and nothing else changes.
 PAINT_SHIMS_JS = """
 try {
   const sheet = Bokeh.require("core/dom").InlineStyleSheet.prototype;
