@@ -11,6 +11,7 @@ import csv
 import gzip
 import importlib
 import io
+import itertools
 import json
 import math
 import re
@@ -386,8 +387,13 @@ def test_report_from_values_dict(ex, other_case, state_mod):
 
 
 # -- Panel widgets ---------------------------------------------------------------------
+_CLICKS = itertools.count(1)       # a browser sends its button's growing click count
+
+
 def _download(button):
-    button._clicks += 1                       # what a click in the browser does
+    from twomass_app.compat import client_change
+
+    client_change(button, clicks=next(_CLICKS))          # what a click in the browser does
     assert button.data.startswith("data:")
     return base64.b64decode(button.data.split(",", 1)[1]).decode("utf-8")
 
