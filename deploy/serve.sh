@@ -16,9 +16,12 @@
 # wholly empty); updates cost a little more CPU. Measured figures: benchmarks/RESULTS.md.
 export PYTHONMALLOC="${PYTHONMALLOC:-malloc}" MALLOC_ARENA_MAX="${MALLOC_ARENA_MAX:-2}"
 set -eu
-# kernels compiled at image build sit in a read-only seed; numba wants a writable cache dir
+# kernels compiled at image build sit in a read-only seed; numba wants a writable cache dir (the
+# copy keeps the seed's read-only modes: without u+w numba finds no writable cache and compiles
+# every kernel again at start)
 if [ -n "${TWOMASS_NUMBA_CACHE_SEED:-}" ] && [ -d "$TWOMASS_NUMBA_CACHE_SEED" ] && [ -n "${NUMBA_CACHE_DIR:-}" ]; then
-    mkdir -p "$NUMBA_CACHE_DIR" && cp -R "$TWOMASS_NUMBA_CACHE_SEED/." "$NUMBA_CACHE_DIR/"
+    mkdir -p "$NUMBA_CACHE_DIR" && cp -R "$TWOMASS_NUMBA_CACHE_SEED/." "$NUMBA_CACHE_DIR/" \
+        && chmod -R u+w "$NUMBA_CACHE_DIR"
 fi
 port="${TWOMASS_PORT:-5006}"
 origins="${TWOMASS_ORIGINS:-localhost:${port},127.0.0.1:${port}}"
