@@ -1,4 +1,4 @@
-# twomass classroom demo: one Panel process per container (scale out behind deploy/nginx.conf).
+# twomass classroom demo: one Panel process per container (scale out behind nginx: deploy/docker-compose.yml).
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \

@@ -3,10 +3,15 @@
 # browser sessions are open, compute robustness maps in them and in a second process inside the
 # container, several at once, and check that numba's threading layer is a thread-safe one (not
 # `workqueue`, issue 12), that the server logged it once, and that it still answers and stays
-# healthy. Finally remove everything this script started -- also on failure. A private Docker
-# engine (own socket, data and exec roots, no bridge, no iptables) is started so that any other
-# engine on the machine is left alone; the build and the container use the host network on a free
-# loopback port.
+# healthy. Then bring up deploy/docker-compose.yml for real (two app containers behind the nginx
+# proxy, which renders deploy/nginx.conf.template with deploy/nginx.sh) and drive browser sessions
+# through the proxy until both app containers have served one, each changing a slider and waiting
+# for the new data. Finally remove everything this script started -- also on failure. A private
+# Docker engine (own socket, data and exec roots, no default bridge, no iptables) is started so that
+# any other engine on the machine is left alone; the build and the single container use the host
+# network on a free loopback port, the compose stack its own bridge network with the proxy
+# published on another free port. No public registry is reachable: python:3.11-slim and
+# nginx:stable are local stand-ins built from Debian packages (debootstrap).
 #   TWOMASS_DOCKERFILE   Dockerfile to build (default: ./Dockerfile), e.g. an older one to see the
 #                        check fail
 set -euo pipefail
@@ -19,16 +24,28 @@ IMAGE=twomass:check
 DOCKERFILE=$(realpath "${TWOMASS_DOCKERFILE:-Dockerfile}")
 NAME="twomass-check-$$"
 DOCKERD_PID=""
+NGINX_ROOTFS_PID=""
+COMPOSE_UP=""
+# docker-compose (Debian's 1.29, which reads the same Compose file as `docker compose`) talks to the
+# private engine through DOCKER_HOST
+COMPOSE=(env DOCKER_HOST="$SOCK" docker-compose -p "$NAME" -f "$ROOT/deploy/docker-compose.yml")
+free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+export TWOMASS_PROXY_PORT=8080   # the compose proxy's published port, set to a free one below
 
 cleanup() {
     status=$?
     set +e
+    if [ -n "$NGINX_ROOTFS_PID" ]; then
+        kill "$NGINX_ROOTFS_PID" 2>/dev/null; wait "$NGINX_ROOTFS_PID" 2>/dev/null
+    fi
     if [ "$status" != 0 ] && [ -n "$DOCKERD_PID" ]; then
         echo "== failed ($status): container log"; "${DOCKER[@]}" logs "$NAME" 2>&1 | tail -40
+        [ -n "$COMPOSE_UP" ] && { echo "== compose logs"; "${COMPOSE[@]}" logs --no-color --tail 30 2>&1; }
     fi
     if [ -n "$DOCKERD_PID" ]; then
         "${DOCKER[@]}" rm -f "$NAME" >/dev/null 2>&1
-        "${DOCKER[@]}" rmi -f "$IMAGE" python:3.11-slim >/dev/null 2>&1
+        [ -n "$COMPOSE_UP" ] && "${COMPOSE[@]}" down --volumes --remove-orphans --timeout 5 >/dev/null 2>&1
+        "${DOCKER[@]}" rmi -f "$IMAGE" twomass:latest python:3.11-slim nginx:stable >/dev/null 2>&1
         kill "$DOCKERD_PID" 2>/dev/null
         for _ in $(seq 50); do kill -0 "$DOCKERD_PID" 2>/dev/null || break; sleep 0.2; done
         kill -9 "$DOCKERD_PID" 2>/dev/null
@@ -42,9 +59,11 @@ cleanup() {
 }
 trap cleanup EXIT
 
-if ! command -v dockerd >/dev/null || ! command -v debootstrap >/dev/null; then
+if ! command -v dockerd >/dev/null || ! command -v debootstrap >/dev/null \
+        || ! command -v docker-compose >/dev/null; then
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends docker.io debootstrap >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends docker.io debootstrap \
+        docker-compose >/dev/null
 fi
 
 echo "== private docker engine in $WORK"
@@ -55,8 +74,13 @@ DOCKERD_PID=$!
 for _ in $(seq 100); do "${DOCKER[@]}" info >/dev/null 2>&1 && break; sleep 0.3; done
 "${DOCKER[@]}" info >/dev/null
 
-echo "== local stand-in for python:3.11-slim (no public registry is reachable)"
 MIRROR=$(awk '/^URIs:/{print $2; exit}' /etc/apt/sources.list.d/debian.sources 2>/dev/null || true)
+# the nginx:stable stand-in's root file system is made in the background, while the image builds
+debootstrap --variant=minbase --include=nginx-light bookworm "$WORK/rootfs-nginx" ${MIRROR:+"$MIRROR"} \
+    > "$WORK/debootstrap-nginx.log" 2>&1 &
+NGINX_ROOTFS_PID=$!
+echo "== local stand-in for python:3.11-slim (no public registry is reachable)"
+t0=$(date +%s)
 debootstrap --variant=minbase --include=python3,python3-venv,python3-pip,ca-certificates,curl \
     bookworm "$WORK/rootfs" ${MIRROR:+"$MIRROR"} > "$WORK/debootstrap.log" 2>&1
 cp /usr/local/share/ca-certificates/*.crt "$WORK/rootfs/usr/local/share/ca-certificates/" 2>/dev/null || true
@@ -66,6 +90,7 @@ ln -sf /usr/bin/pip3 "$WORK/rootfs/usr/local/bin/pip"
 tar -C "$WORK/rootfs" -c . | "${DOCKER[@]}" import -c 'ENV PIP_BREAK_SYSTEM_PACKAGES=1' \
     -c 'ENV PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin' - python:3.11-slim >/dev/null
 rm -rf "$WORK/rootfs"
+echo "   made in $(( $(date +%s) - t0 )) s"
 
 echo "== docker build ($DOCKERFILE)"
 t0=$(date +%s)
@@ -73,7 +98,7 @@ t0=$(date +%s)
     || { tail -30 "$WORK/build.log"; exit 1; }
 echo "   built in $(( $(date +%s) - t0 )) s"
 
-PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+PORT=$(free_port)
 echo "== docker run on 127.0.0.1:$PORT"
 "${DOCKER[@]}" run -d --name "$NAME" --network host -e TWOMASS_PORT="$PORT" \
     -e TWOMASS_ADDRESS=127.0.0.1 -e TWOMASS_ORIGINS="127.0.0.1:$PORT,localhost:$PORT" \
@@ -86,6 +111,10 @@ for _ in $(seq 120); do
 done
 echo "   health: $state"
 [ "$state" = healthy ] || { "${DOCKER[@]}" logs "$NAME" 2>&1 | tail -30; exit 1; }
+# the kernels compiled at build come from the seed copied to the writable cache, not compiled again
+if "${DOCKER[@]}" logs "$NAME" 2>&1 | grep 'no writable numba cache'; then
+    echo "the server found no writable numba cache: kernels compiled at start"; exit 1
+fi
 user=$("${DOCKER[@]}" exec "$NAME" id -u)
 [ "$user" != 0 ] || { echo "container runs as root"; exit 1; }
 "${DOCKER[@]}" exec "$NAME" sh -c 'touch /srv/twomass/app/x 2>/dev/null' && { echo "app code is writable"; exit 1; }
@@ -241,4 +270,117 @@ if [ -n "$failed" ]; then echo "concurrency check FAILED: ${failed#; }"; exit 1;
 if "${DOCKER[@]}" logs "$NAME" 2>&1 | grep -q Traceback; then
     echo "traceback in the container log"; "${DOCKER[@]}" logs "$NAME" 2>&1 | tail -30; exit 1
 fi
+
+echo "== compose: deploy/docker-compose.yml, two app containers behind the nginx proxy"
+t0=$(date +%s)
+"${DOCKER[@]}" rm -f "$NAME" >/dev/null   # its memory and cores go to the stack
+# the stand-in for nginx:stable: Debian's nginx on a minimal Debian, as the python:3.11-slim one
+wait "$NGINX_ROOTFS_PID" || { NGINX_ROOTFS_PID=""; tail -20 "$WORK/debootstrap-nginx.log"; exit 1; }
+NGINX_ROOTFS_PID=""
+rm -rf "$WORK"/rootfs-nginx/var/cache/apt/archives/*.deb "$WORK"/rootfs-nginx/var/lib/apt/lists/* \
+    "$WORK"/rootfs-nginx/usr/share/{doc,info,locale,man}
+tar -C "$WORK/rootfs-nginx" -c . | "${DOCKER[@]}" import \
+    -c 'ENV PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin' -c 'EXPOSE 80' \
+    -c 'CMD ["nginx", "-g", "daemon off;"]' - nginx:stable >/dev/null
+rm -rf "$WORK/rootfs-nginx"
+# the image just built and checked is the compose file's twomass:latest (no second build)
+"${DOCKER[@]}" tag "$IMAGE" twomass:latest
+TWOMASS_PROXY_PORT=$(free_port)
+COMPOSE_UP=1
+"${COMPOSE[@]}" up -d --no-build > "$WORK/compose-up.log" 2>&1 || { cat "$WORK/compose-up.log"; exit 1; }
+apps=()
+for svc in app1 app2; do apps+=("$("${COMPOSE[@]}" ps -q "$svc")"); done
+proxy=$("${COMPOSE[@]}" ps -q proxy)
+for _ in $(seq 120); do
+    states=$("${DOCKER[@]}" inspect -f '{{.State.Health.Status}}' "${apps[@]}" 2>/dev/null | sort -u | xargs)
+    [ "$states" = healthy ] && break
+    case "$states" in *unhealthy*|"") break;; esac
+    sleep 1
+done
+echo "   app containers: ${states:-gone} after $(( $(date +%s) - t0 )) s; proxy on 127.0.0.1:$TWOMASS_PROXY_PORT"
+[ "$states" = healthy ] || exit 1
+for c in "${apps[@]}"; do
+    if "${DOCKER[@]}" logs "$c" 2>&1 | grep 'no writable numba cache'; then
+        echo "an app container found no writable numba cache: kernels compiled at start"; exit 1
+    fi
+done
+# a new browser context (no cookie yet) per session: the proxy gives each a random route key; go
+# on until both app containers have served a websocket. Each session presses a slider key and
+# waits until the page shows the new time responses (a change round-trips through the proxy).
+cat > "$WORK/compose_sessions.py" <<'PY'
+import subprocess, sys, time
+from playwright.sync_api import sync_playwright
+
+url, docker, apps = sys.argv[1], ["docker", "-H", sys.argv[2]], sys.argv[3:]
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+DATA = """() => window.Bokeh && Bokeh.documents.length > 0 && ['time_fast', 'time_slow'].every(n => {
+    const m = Bokeh.documents[0].get_model_by_name(n); return m && m.data.t && m.data.t.length > 0; })"""
+OMEGA_L = "() => Array.from(Bokeh.documents[0].get_model_by_name('time_fast').data.omega_L)"
+# new data that differ from the old somewhere, all finite
+NEW = """(old) => { const d = Array.from(Bokeh.documents[0].get_model_by_name('time_fast').data.omega_L);
+    return d.length === old.length && d.every(Number.isFinite) && d.some((v, i) => v !== old[i]); }"""
+
+def served():
+    """Websockets each app container has opened so far."""
+    logs = [subprocess.run(docker + ["logs", c], capture_output=True, text=True) for c in apps]
+    return [(r.stdout + r.stderr).count("WebSocket connection opened") for r in logs]
+
+problems, start, t0 = [], served(), time.perf_counter()
+with sync_playwright() as p:
+    browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+    for k in range(20):
+        context = browser.new_context()
+        page = context.new_page()
+        page.on("console", lambda m, k=k: m.type == "error"
+                and problems.append(f"session {k}: console error: {m.text}"))
+        page.on("pageerror", lambda e, k=k: problems.append(f"session {k}: page error: {e}"))
+        try:
+            page.goto(url, timeout=60000)
+            page.wait_for_function(DATA, timeout=60000)
+            before = page.evaluate(OMEGA_L)
+            group = page.locator(".bk-input-group",
+                                 has=page.locator(".bk-slider-title", has_text="Load inertia error"))
+            handle = group.locator(".noUi-handle")
+            handle.focus()
+            handle.press("ArrowRight")
+            page.wait_for_function(NEW, arg=before, timeout=30000)
+            after = page.evaluate(OMEGA_L)
+            moved = max(abs(a - b) for a, b in zip(after, before))
+            route = [c["value"] for c in context.cookies() if c["name"] == "twomass_route"]
+            print(f"   session {k}: a key press on 'Load inertia error' changed omega_L by up to "
+                  f"{moved:.3g} rad/s (route key {route[0][:8] if route else 'none'}...)", flush=True)
+        except Exception as exc:
+            problems.append(f"session {k}: {type(exc).__name__}: {str(exc).splitlines()[0]}")
+        context.close()
+        now = served()
+        if problems or all(n > m for n, m in zip(now, start)):
+            break
+    browser.close()
+by_app = [n - m for n, m in zip(served(), start)]
+print(f"   websockets per app container: {by_app} in {time.perf_counter() - t0:.1f} s", flush=True)
+if not all(n > 0 for n in by_app):
+    problems.append(f"not every app container served a session through the proxy: {by_app}")
+for line in problems:
+    print("   PROBLEM", line, flush=True)
+sys.exit(1 if problems else 0)
+PY
+python3 "$WORK/compose_sessions.py" "http://127.0.0.1:$TWOMASS_PROXY_PORT/app" "$SOCK" "${apps[@]}" || { echo "compose check FAILED: sessions through the proxy"; exit 1; }
+"${DOCKER[@]}" logs "$proxy" > "$WORK/proxy.log" 2>&1
+if grep -E '\[(error|crit|alert|emerg)\]' "$WORK/proxy.log"; then
+    echo "compose check FAILED: errors in the proxy's log"; exit 1
+fi
+restarts=$("${DOCKER[@]}" inspect -f '{{.RestartCount}}' "${apps[@]}" "$proxy" | xargs)
+[ "$restarts" = "0 0 0" ] || { echo "compose check FAILED: restarts $restarts"; exit 1; }
+for c in "${apps[@]}"; do
+    if "${DOCKER[@]}" logs "$c" 2>&1 | grep -q Traceback; then
+        echo "traceback in an app container's log"; "${DOCKER[@]}" logs "$c" 2>&1 | tail -30; exit 1
+    fi
+done
+"${COMPOSE[@]}" down --volumes --remove-orphans --timeout 5 > "$WORK/compose-down.log" 2>&1
+COMPOSE_UP=""
+left=$("${DOCKER[@]}" ps -aq | wc -l); nets=$("${DOCKER[@]}" network ls -q --filter name="$NAME" | wc -l)
+echo "   compose check took $(( $(date +%s) - t0 )) s; after down: $left containers, $nets networks"
+[ "$left" = 0 ] && [ "$nets" = 0 ] || { echo "compose down left containers or networks"; exit 1; }
+echo "compose check passed"
 echo "docker check passed"

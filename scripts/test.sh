@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Install twomass with its test dependencies (and Debian's chromium for the browser tests), then run
-# every test (tests/test_docker.py builds and checks the Docker image: needs root for its private
-# Docker engine; TWOMASS_SKIP_DOCKER=1 leaves it out).
+# every test (tests/test_docker.py builds and checks the Docker image and the compose stack: needs
+# root for its private Docker engine; scripts/docker_check.sh installs docker.io, debootstrap and
+# docker-compose from apt where they are missing; TWOMASS_SKIP_DOCKER=1 leaves it out).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ "$(id -u)" = 0 ]; then

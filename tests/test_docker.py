@@ -3,7 +3,11 @@ waits for healthy, checks non-root / read-only code, fetches /app and drives one
 then, with 3 browser sessions open, computes maps in them and 3 at once in a second process in the
 container (also without run_batch's lock), and checks that numba's threading layer is thread-safe
 (not workqueue, issue 12), that the server logged it once and still answers and passes a health
-probe; and it removes everything it started (also on failure). Needs root; ~5 minutes."""
+probe. Then it brings up deploy/docker-compose.yml (two app containers + the nginx proxy, which
+renders deploy/nginx.conf.template at start; stand-in nginx:stable from Debian's nginx) and opens
+browser sessions through the proxy, each changing a slider until the page shows new data, until
+both app containers have served one. It removes everything it started (also on failure). Needs
+root; ~6-8 minutes on 2 shared cores."""
 import os
 import re
 import subprocess
@@ -29,5 +33,10 @@ def test_image_builds_runs_healthy_and_serves_the_app():
     assert re.search(r"log: .*numba threading layer: (tbb|omp)$", out.stdout, re.M)
     assert "concurrent maps (lock removed)" in out.stdout and "health: healthy (probe exit 0)" \
         in out.stdout
+    # the compose stack: a key press round-tripped through the proxy, on both app containers
+    assert "compose check passed" in out.stdout
+    assert re.search(r"session \d+: a key press on 'Load inertia error' changed omega_L", out.stdout)
+    served = re.search(r"websockets per app container: \[(\d+), (\d+)\]", out.stdout)
+    assert served and all(int(n) > 0 for n in served.groups()), out.stdout[-3000:]
     leftovers = [p for p in Path("/tmp").glob("twomass-docker.*")]
     assert not leftovers, leftovers
