@@ -317,9 +317,11 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 DATA = """() => window.Bokeh && Bokeh.documents.length > 0 && ['time_fast', 'time_slow'].every(n => {
     const m = Bokeh.documents[0].get_model_by_name(n); return m && m.data.t && m.data.t.length > 0; })"""
 OMEGA_L = "() => Array.from(Bokeh.documents[0].get_model_by_name('time_fast').data.omega_L)"
-# new data that differ from the old somewhere, all finite
+# new data, all finite, that differ from the old (in length or somewhere in value)
 NEW = """(old) => { const d = Array.from(Bokeh.documents[0].get_model_by_name('time_fast').data.omega_L);
-    return d.length === old.length && d.every(Number.isFinite) && d.some((v, i) => v !== old[i]); }"""
+    return d.length > 0 && d.every(Number.isFinite)
+        && (d.length !== old.length || d.some((v, i) => v !== old[i])); }"""
+ERR_JL = "() => new URLSearchParams(location.search).get('err_JL')"
 
 def served():
     """Websockets each app container has opened so far."""
@@ -338,7 +340,7 @@ with sync_playwright() as p:
         try:
             page.goto(url, timeout=60000)
             page.wait_for_function(DATA, timeout=60000)
-            before = page.evaluate(OMEGA_L)
+            before, link = page.evaluate(OMEGA_L), page.evaluate(ERR_JL)
             group = page.locator(".bk-input-group",
                                  has=page.locator(".bk-slider-title", has_text="Load inertia error"))
             handle = group.locator(".noUi-handle")
@@ -346,10 +348,14 @@ with sync_playwright() as p:
             handle.press("ArrowRight")
             page.wait_for_function(NEW, arg=before, timeout=30000)
             after = page.evaluate(OMEGA_L)
-            moved = max(abs(a - b) for a, b in zip(after, before))
+            # the update is complete once the page's link carries the new value; then leave the
+            # page as a browser does (the websocket closed with a close frame, code 1001)
+            page.wait_for_function(f"(old) => ({ERR_JL})() !== old", arg=link, timeout=30000)
+            page.goto("about:blank")
             route = [c["value"] for c in context.cookies() if c["name"] == "twomass_route"]
-            print(f"   session {k}: a key press on 'Load inertia error' changed omega_L by up to "
-                  f"{moved:.3g} rad/s (route key {route[0][:8] if route else 'none'}...)", flush=True)
+            print(f"   session {k}: a key press on 'Load inertia error' changed omega_L ("
+                  f"{len(before)} -> {len(after)} samples, last {before[-1]:.6g} -> {after[-1]:.6g}; "
+                  f"route key {route[0][:8] if route else 'none'}...)", flush=True)
         except Exception as exc:
             problems.append(f"session {k}: {type(exc).__name__}: {str(exc).splitlines()[0]}")
         context.close()
