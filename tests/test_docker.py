@@ -7,7 +7,7 @@ probe. Then it brings up deploy/docker-compose.yml (two app containers + the ngi
 renders deploy/nginx.conf.template at start; stand-in nginx:stable from Debian's nginx) and opens
 browser sessions through the proxy, each changing a slider until the page shows new data, until
 both app containers have served one. It removes everything it started (also on failure). Needs
-root; ~6-8 minutes on 2 shared cores."""
+root; 5-7 minutes on 2 shared cores (benchmarks/RESULTS.md)."""
 import os
 import re
 import subprocess
