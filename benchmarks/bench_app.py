@@ -1,17 +1,25 @@
-"""Dashboard speed: server-side update cost and browser slider -> all-plots-updated latency.
+"""Dashboard speed where a user waits, as ratios against a trivial Panel app in the same run.
 
-Run:  python benchmarks/bench_app.py [--changes 25]
+Run:  python benchmarks/bench_app.py [--changes 25] [--loads 5]
       python benchmarks/bench_app.py --baseline-app OTHER_CHECKOUT/app [--rounds 6]
 
-Prints medians from one run: the server-side cost of one full update (both observers:
-designs, loops, frequency responses, three nonlinear simulations), and in headless Chromium the
-slider-change -> all-plots-updated latency of the dashboard next to the same figure for a
-trivial one-slider-one-line Panel app (benchmarks/trivial_app.py) served in the same run.
-"Updated" means: every source of the plots on screen and both gains tables hold new data, and
-the next frame has been painted. The dashboard sends a closed tab's data when the tab is opened, so the
-tab-switch latency after a change is measured too. Panel waits 50 ms (``_debounce``) before it
-handles a change of a widget; the dashboard sets that to 0 (SERVER_DEBOUNCE_MS), so the trivial
-app is measured both with Panel's defaults and with the same setting (``?debounce=0``).
+Measured in headless Chromium, against benchmarks/trivial_app.py (one slider, one line) served
+in the same run:
+
+1. **slider step**: key press on a slider -> every plot on screen and both gains tables hold new
+   data and the next frame is painted (median of ``--changes``), next to the trivial app's key
+   press -> its line updated (with Panel's defaults and with ``?debounce=0``, the dashboard's
+   setting; target <= 1.25x the trivial app);
+2. **page load**: navigation -> every view of the page built and every visible plot painted
+   with its data, on a first visit (a new browser context: nothing cached) and on a reload
+   (median of ``--loads``; target <= 1.5x the trivial app's);
+3. **first opening of each tab**: click -> the tab's figures hold their data (sub-tabs) or its
+   content is shown (top-level tabs), painted, on a page left alone for 3 s after it loaded
+   (target <= 400 ms). The Variants table, computed when its tab opens, is timed separately.
+
+The server-side cost of one full update (both observers: designs, loops, frequency responses,
+three nonlinear simulations) is printed too. "Updated" means: the named sources and the gains
+tables hold new data and the next frame has been painted.
 
 With ``--baseline-app`` the app of another checkout (``git worktree add /tmp/base COMMIT``) is
 measured in alternating rounds with this one and the trivial app, a fresh page each: single
@@ -65,8 +73,7 @@ def serve(target, path, env=None):
 
 
 def server_side(changes):
-    sys.path.insert(0, str(ROOT / "app"))
-    from twomass_app.dashboard import Dashboard  # noqa: E402
+    from twomass_app.dashboard import Dashboard
 
     d = Dashboard()
     times = []
@@ -144,6 +151,80 @@ def _sources(page, url):
     return OLD_SOURCES if old else APP_SOURCES
 
 
+#: Every view of the page built (BokehJS's root views have finished their first render).
+_FINISHED = """() => { if (!(window.Bokeh && Bokeh.documents.length > 0)) return false;
+    const views = Object.values(Bokeh.index);
+    return views.length > 0 && views.every(v => v.has_finished()); }"""
+_HAS_DATA = "(names) => { " + _FIND + """
+    return names.every(n => { const f = find(n); if (!f) return false;
+      if (n.startsWith('table:')) return true;
+      const cols = Object.values(f[1]); return cols.length > 0 && cols[0].length > 0; }); }"""
+
+
+def _loaded(page, sources, timeout=60000):
+    page.wait_for_function(_FINISHED, timeout=timeout, polling="raf")
+    page.wait_for_function(_HAS_DATA, arg=sources, timeout=timeout, polling="raf")
+    page.evaluate(_PAINTED)
+
+
+def page_load(browser, url, sources, loads):
+    """Median navigation -> loaded and painted: (first visit, reload), in seconds."""
+    first, again = [], []
+    for _ in range(loads + 1):                      # the first round warms the server
+        ctx = browser.new_context(viewport={"width": 1500, "height": 1200})
+        page = ctx.new_page()
+        t0 = time.perf_counter()
+        page.goto(url)
+        _loaded(page, sources)
+        first.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        page.reload()
+        _loaded(page, sources)
+        again.append(time.perf_counter() - t0)
+        ctx.close()
+    return statistics.median(first[1:]), statistics.median(again[1:])
+
+
+#: How long a page is left alone before a tab is opened (ms).
+IDLE_BEFORE_TAB_MS = 3000
+#: tab -> what shows that it is open: named sources with data (sub-tabs), or a text shown
+TABS = {"Frequency responses": ["freq_fast", "freq_slow"],
+        "Poles": ["poles_nominal_fast", "poles_nominal_slow"],
+        "Coefficient diagram": ["cdm_a_nominal_fast", "cdm_a_nominal_slow"],
+        "Robustness map": "Compute maps", "Variants": "Each row changes one thing",
+        "Theory": "Manabe's polynomial", "Export / import": "Load parameters"}
+
+
+def tab_openings(browser, url):
+    """Per tab: click -> shown and painted (s), on a fresh page whose background build is done;
+    and the Variants table's click -> filled."""
+    out = {}
+    for name, shown in list(TABS.items()) + [("Variants table", None)]:
+        page = browser.new_page(viewport={"width": 1500, "height": 1200})
+        page.goto(url)
+        _loaded(page, APP_SOURCES)
+        # a user who opens a tab a few seconds after the page: the page prepares its hidden
+        # tabs on the server meanwhile (Dashboard.prefetch_steps, while the server is idle)
+        page.wait_for_timeout(IDLE_BEFORE_TAB_MS)
+        page.evaluate(_PAINTED)
+        tab = "Variants" if name == "Variants table" else name
+        el = page.locator(".bk-tab", has_text=tab).first.element_handle()
+        t0 = time.perf_counter()
+        el.evaluate("e => e.click()")
+        if name == "Variants table":
+            page.wait_for_function("() => { " + _FIND + " const f = find('table:variants');"
+                                   " return !!f; }", timeout=60000, polling="raf")
+        elif isinstance(shown, list):
+            page.wait_for_function(_HAS_DATA, arg=shown, timeout=60000, polling="raf")
+        else:
+            page.get_by_text(shown).first.wait_for(state="visible", timeout=60000)
+        page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
+        page.evaluate(_PAINTED)
+        out[name] = time.perf_counter() - t0
+        page.close()
+    return out
+
+
 def compare(app: Path, baseline: Path, rounds: int, changes: int) -> None:
     """Alternate rounds of the trivial app, ``baseline`` and ``app`` (a fresh page each)."""
     from playwright.sync_api import sync_playwright
@@ -177,6 +258,7 @@ def compare(app: Path, baseline: Path, rounds: int, changes: int) -> None:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--changes", type=int, default=25)
+    ap.add_argument("--loads", type=int, default=5, help="page loads per app (first visit + reload)")
     ap.add_argument("--baseline-app", type=Path, default=None,
                     help="the app/ folder of another checkout (e.g. a git worktree of an older "
                          "commit): alternate rounds of it and this app")
@@ -189,25 +271,36 @@ def main():
 
     t_server = server_side(args.changes)
     print(f"server-side full update (both observers + PI baseline): median {t_server * 1e3:.1f} ms")
+    trivial = ROOT / "benchmarks" / "trivial_app.py"
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
         page = browser.new_page(viewport={"width": 1500, "height": 1200})
-        trivial = ROOT / "benchmarks" / "trivial_app.py"
         with serve(trivial, "trivial_app") as url:
             t_triv, _ = browser_latency(page, url, ["trivial"], args.changes)
             t_triv0, _ = browser_latency(page, url + "?debounce=0", ["trivial"], args.changes)
+            load_triv = page_load(browser, url, ["trivial"], args.loads)
         with serve(ROOT / "app", "app") as url:
             t_app, t_tab = browser_latency(page, url, APP_SOURCES, args.changes,
                                            tab_sources=["freq_fast", "freq_slow"])
+            load_app = page_load(browser, url, APP_SOURCES, args.loads)
+            tabs = tab_openings(browser, url)
         browser.close()
-    print(f"browser key press -> all plots on screen updated and painted, median of "
-          f"{args.changes}:\n"
-          f"  trivial app (Panel's defaults)      {t_triv * 1e3:5.0f} ms\n"
-          f"  twomass dashboard                   {t_app * 1e3:5.0f} ms   ratio "
-          f"{t_app / t_triv:.2f}x (target <= 1.5x)\n"
-          f"  trivial app, no server debounce     {t_triv0 * 1e3:5.0f} ms   (like for like: the "
-          f"dashboard handles changes at once; ratio {t_app / t_triv0:.2f}x)\n"
-          f"  then opening the frequency tab      {t_tab * 1e3:5.0f} ms (its data is sent on opening)")
+    ms = lambda t: f"{t * 1e3:5.0f} ms"  # noqa: E731
+    print(f"1. key press -> all plots on screen updated and painted, median of {args.changes}:\n"
+          f"  trivial app (Panel's defaults)      {ms(t_triv)}\n"
+          f"  trivial app, no server debounce     {ms(t_triv0)}\n"
+          f"  twomass dashboard                   {ms(t_app)}   ratio {t_app / t_triv:.2f}x "
+          f"(target <= 1.25x; {t_app / t_triv0:.2f}x the no-debounce trivial app)\n"
+          f"  then opening the frequency tab      {ms(t_tab)} (its data is sent on opening)")
+    print(f"2. page load -> every plot painted with its data, median of {args.loads}:\n"
+          f"  first visit: trivial {ms(load_triv[0])}, dashboard {ms(load_app[0])}   ratio "
+          f"{load_app[0] / load_triv[0]:.2f}x (target <= 1.5x)\n"
+          f"  reload:      trivial {ms(load_triv[1])}, dashboard {ms(load_app[1])}   ratio "
+          f"{load_app[1] / load_triv[1]:.2f}x (target <= 1.5x)")
+    print("3. first opening of each tab -> shown and painted (target <= 400 ms):")
+    for name, t in tabs.items():
+        note = "  (computed on opening; not a tab-opening figure)" if name == "Variants table" else ""
+        print(f"  {name:<22} {ms(t)}{note}")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import twomass as tm
+from _shown import assert_shown, columns_of
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
@@ -107,12 +108,10 @@ def app_page(app_server, browser):
 
 
 def _assert_page_matches(page, scenario, name="time_fast", cols=COLUMNS, atol=1e-9):
+    """The page plots samples of the scenario's simulation, every peak and dip included."""
     sim = tm.simulate(scenario)
-    for c in cols:
-        got = page.column(c, name)
-        want = getattr(sim, c)
-        assert got.shape == want.shape, c
-        np.testing.assert_allclose(got, want, rtol=0, atol=atol, err_msg=f"{name}.{c}")
+    shown = {c: page.column(c, name) for c in ("t",) + tuple(cols)}
+    assert_shown(shown, columns_of(sim, tuple(cols)), tuple(cols), atol=atol)
 
 
 def _log_text(app_server) -> str:
@@ -180,7 +179,7 @@ def test_keyboard_slider_changes_plot_data_and_url(app_page, query_keys):
     assert err == pytest.approx(0.23, abs=1e-9)
     assert [k for k, _ in app_page.query()] == list(query_keys)
     after = app_page.column("omega_L")
-    assert not np.allclose(before, after)
+    assert before.shape != after.shape or not np.allclose(before, after)
     _assert_page_matches(app_page, tm.Scenario(observer="fast", err_JL=err), "time_fast")
     _assert_page_matches(app_page, tm.Scenario(observer="slow", err_JL=err), "time_slow",
                          cols=("omega_L", "T_M"))

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 import twomass as tm
+from _shown import assert_shown, columns_of
 
 
 @pytest.fixture()
@@ -186,5 +186,5 @@ def test_a_map_cell_click_goes_through_the_checked_path(dash):
         x, y = math.log10(m.inertia_ratio[2]), m.error[7]
     view._tap("slow", Tap())
     assert dash.state.inertia_ratio == pytest.approx(m.inertia_ratio[2], rel=1e-12)
-    np.testing.assert_array_equal(dash.compare.figs["slow"].time.data["omega_L"],
-                                  tm.simulate(dash.state.scenario("slow")).omega_L)
+    assert_shown(dash.compare.figs["slow"].time.data,
+                 columns_of(tm.simulate(dash.state.scenario("slow"))))

@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import twomass as tm
+from _shown import assert_shown
 
 pytestmark = pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 
@@ -348,8 +349,8 @@ def test_report_holds_the_figures_with_the_computed_data(report, default_case):
                if m.get("name") == "ColumnDataSource" and m.get("attributes", {}).get("name")}
     data = sources["time_slow"]["data"]
     entries = dict(data["entries"]) if isinstance(data, dict) and "entries" in data else data
-    omega_L = _decode(entries["omega_L"])
-    np.testing.assert_allclose(omega_L, res.time["slow"]["omega_L"], rtol=1e-6, atol=1e-6)
+    shown = {c: _decode(entries[c]) for c in ("t", "omega_L")}
+    assert_shown(shown, res.time["slow"], ("omega_L",), rtol=1e-6, atol=1e-6)   # float32
     assert res.time["slow"]["omega_L"].dtype == np.float64     # results left alone
 
 

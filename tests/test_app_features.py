@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import twomass as tm
+from _shown import assert_shown, columns_of
 
 
 @pytest.fixture()
@@ -37,8 +38,8 @@ def test_robustness_cells_equal_simulate_and_a_click_loads_the_cell(dash):
     assert dash.state.inertia_ratio == pytest.approx(m.inertia_ratio[7], rel=1e-12)
     assert dash.state.err_Ks == pytest.approx(m.error[2], rel=1e-12)
     assert dash.main_tabs.active == 0
-    np.testing.assert_array_equal(dash.compare.figs["fast"].time.data["omega_L"],
-                                  tm.simulate(dash.state.scenario("fast")).omega_L)
+    assert_shown(dash.compare.figs["fast"].time.data,
+                 columns_of(tm.simulate(dash.state.scenario("fast"))))
 
 
 def test_variants_table_rows_are_the_simulations_of_each_variant(dash):

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 import twomass as tm
 from twomass.scenario import BOUNDS
+from _shown import assert_shown, columns_of
 
 pytestmark = pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 
@@ -276,7 +277,7 @@ def test_cross_field_conflict_gives_notice_and_valid_state(dash_mod, query, name
     assert dash.store.error == ""
     # and the figures show this valid state
     sim = tm.simulate(dash.state.scenario("fast"))
-    np.testing.assert_array_equal(dash.compare.figs["fast"].time.data["omega_L"], sim.omega_L)
+    assert_shown(dash.compare.figs["fast"].time.data, columns_of(sim))
 
 
 def test_cross_field_conflict_keeps_other_fields(dash_mod):
@@ -311,11 +312,11 @@ def _check_data(dash, compute_mod):
         figs = dash.compare.figs[o]
         sim = tm.simulate(scen)
         data = figs.time.data
-        for c in TIME_COLS:
-            np.testing.assert_allclose(np.asarray(data[c]), getattr(sim, c), rtol=1e-12, atol=0,
-                                       err_msg=f"{o} {c}")
-        np.testing.assert_allclose(np.asarray(data["pi_omega_L"]), pi.omega_L, rtol=1e-12)
-        np.testing.assert_allclose(np.asarray(data["pi_T_M"]), pi.T_M, rtol=1e-12)
+        full = {**columns_of(sim, TIME_COLS), "pi_omega_L": pi.omega_L, "pi_T_M": pi.T_M}
+        rows = assert_shown(data, full, TIME_COLS + ("pi_omega_L", "pi_T_M"), rtol=1e-12)
+        # fewer rows than samples: 2001 samples in buckets of ceil(2001 / 300) = 7, i.e. 286
+        # buckets, each sending at least its first and last row
+        assert len(full["t"]) == 2001 and 2 * 286 <= len(rows) < 2001
 
         state.view = "both"              # hidden columns and tabs get their data when shown
         dash.compare.columns[o].tabs.active = 1
@@ -358,7 +359,8 @@ def test_sources_follow_state_and_are_never_rebuilt(dash_mod, compute_mod):
     dash.state.param.update(inertia_ratio=0.2, err_JL=-0.3, torque_limit=math.inf, view="slow")
     assert dash.store.error == ""
     _check_data(dash, compute_mod)
-    assert not np.allclose(dash.compare.figs["fast"].time.data["omega_L"], old_omega)
+    new_omega = np.asarray(dash.compare.figs["fast"].time.data["omega_L"])
+    assert new_omega.shape != old_omega.shape or not np.allclose(new_omega, old_omega)
     for o in srcs:
         assert all(a is b for a, b in zip(srcs[o], _sources(dash)[o])), o
         assert all(a is b for a, b in zip(figs[o], _figures(dash)[o])), o

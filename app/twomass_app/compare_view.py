@@ -67,7 +67,7 @@ class ObserverColumn(pn.viewable.Viewer):
                                            zip(SUB_TABS, GROUPS)], sizing_mode="stretch_width"),
                                  store, f"Tabs of the {observer} observer")
         self._pending = set(GROUPS)         # groups whose data is not sent yet
-        self._build("time")
+        self.build("time")
         self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
                                 visible=self.shown)
 
@@ -76,7 +76,7 @@ class ObserverColumn(pn.viewable.Viewer):
         """The column is on screen (the view switch: both, fast or slow)."""
         return self.store.state.view in ("both", self.observer)
 
-    def _build(self, group: str) -> None:
+    def build(self, group: str) -> None:
         """Put a group's figures into its tab (built on first show: a small first document)."""
         box = self.boxes[group]
         if not box.objects:
@@ -95,7 +95,7 @@ class ObserverColumn(pn.viewable.Viewer):
         shown = {"time"} | ({GROUPS[self.tabs.active]} if self.shown else set())
         groups = self._pending & shown
         for g in groups:
-            self._build(g)
+            self.build(g)
         if groups:
             self.figs.update(res, groups)
             self._pending -= groups

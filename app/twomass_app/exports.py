@@ -334,7 +334,7 @@ def _report_figures(results: Results, observers):
     """
     from .figures import ObserverFigures, RangeFitter, shared_ranges
 
-    # float32 time data: the plots do not need more, and the report is ~200 kB smaller
+    # float32 time data: the plots do not need more, and the report is smaller
     compact = dataclasses.replace(results, time={
         o: {k: np.asarray(v, dtype=np.float32) for k, v in cols.items()}
         for o, cols in results.time.items()})
@@ -389,7 +389,7 @@ def html_report(state, results: Results | None = None, observers=OBSERVERS, *,
         The state (or its ``values()``); its figures are computed afresh with
         :func:`compute.compute` unless ``results`` (for this same state) is given.
     results : compute.Results, optional
-        Already computed results of ``state`` (saves ~0.5 s).
+        Already computed results of ``state`` (saves computing them again).
     observers : sequence of str, optional
         Observer columns to include (both by default, whatever the view).
     title : str, optional

@@ -5,8 +5,8 @@ import html
 import math
 
 import numpy as np
-from bokeh.models import (ColumnDataSource, DataRange1d, GlyphRenderer, HoverTool, Line, Range1d,
-                          Span)
+from bokeh.models import (CDSView, ColumnDataSource, DataRange1d, GlyphRenderer, HoverTool, Line,
+                          Range1d, Span)
 from bokeh.plotting import figure
 
 COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
@@ -31,6 +31,7 @@ def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **
 
 
 _DASH = {"solid": "", "dashed": "6,4", "dotted": "2,3"}
+
 #: lines of the time figures: (time column, label, COLORS key, dash, width)
 SPEED_LINES = (("omega_ref", "ω_ref", "ref", "dashed", 1), ("omega_M", "ω_M", "M", "solid", 2),
                ("omega_L", "ω_L", "L", "solid", 2), ("pi_omega_L", "PI: ω_L", "pi", "dashed", 1))
@@ -38,9 +39,13 @@ TORQUE_LINES = (("T_M", "T_M", "M", "solid", 2), ("T_s", "T_s", "Ts", "solid", 2
                 ("d_hat", "d̂", "dhat", "dotted", 1), ("pi_T_M", "PI: T_M", "pi", "dashed", 1))
 
 
-def _line(f, src, x, y, label, color, dash="solid", width=2):
-    """A line renderer; BokehJS derives its non-selected look (two models fewer than f.line)."""
-    r = GlyphRenderer(data_source=src, name=label, glyph=Line(
+def _line(f, src, x, y, label, color, dash="solid", width=2, view=None):
+    """A line renderer; BokehJS derives its non-selected look (two models fewer than f.line).
+
+    ``view``: a CDSView shared by the lines of one source (all its rows; two models per line
+    fewer than one view each).
+    """
+    r = GlyphRenderer(data_source=src, view=view or CDSView(), name=label, glyph=Line(
         x=x, y=y, line_color=color, line_dash=dash, line_width=width))
     f.renderers.append(r)
     return r
@@ -113,7 +118,14 @@ class ObserverFigures:
                     for k in ("a_nominal", "a_real", "g_nominal", "g_real")}
         self.marks, self.limits = [], []
         self._figs: dict[str, list] = {}
+        self._views: dict[int, CDSView] = {}      # id(source) -> the view its lines share
         self._res = None
+
+    def _line(self, f, src, *args, **kw):
+        """A line of ``f`` on ``src``, sharing the source's one CDSView."""
+        if id(src) not in self._views:
+            self._views[id(src)] = CDSView()
+        return _line(f, src, *args, view=self._views[id(src)], **kw)
 
     def figures(self, group: str) -> list:
         """The figures of one group (``GROUPS``), built on the first call.
@@ -145,12 +157,12 @@ class ObserverFigures:
     def _build_freq(self):
         label, color, w = self.label, self.color, self.ranges["w"]
         mag = _fig(f"{label}: plant T_M' → ω_M (dB)", x_range=w, x_axis_type="log")
-        r1 = _line(mag, self.freq, "w", "bare_db", "without observer", COLORS["bare"])
-        r2 = _line(mag, self.freq, "w", "obs_db", "with observer", color)
+        r1 = self._line(mag, self.freq, "w", "bare_db", "without observer", COLORS["bare"])
+        r2 = self._line(mag, self.freq, "w", "obs_db", "with observer", color)
         _hover(mag, [r1, r2], "ω", "w")
         phase = _fig("phase (deg)", x_range=w, x_axis_type="log", height=170)
-        r3 = _line(phase, self.freq, "w", "bare_deg", "without observer", COLORS["bare"])
-        r4 = _line(phase, self.freq, "w", "obs_deg", "with observer", color)
+        r3 = self._line(phase, self.freq, "w", "bare_deg", "without observer", COLORS["bare"])
+        r4 = self._line(phase, self.freq, "w", "obs_deg", "with observer", color)
         _hover(phase, [r3, r4], "ω", "w")
         for f in (mag, phase):
             for name, dash in (("ω_a", "dashed"), ("ω_r", "dotted")):
@@ -161,11 +173,11 @@ class ObserverFigures:
             _legend(f)
         mag.xaxis.axis_label = "ω (rad/s); dashed ω_a, dotted ω_r"
         closed = _fig(f"{label}: closed loop (dB)", x_range=w, x_axis_type="log")
-        rs = [_line(closed, self.freq, "w", "ref_db", "ω_ref → ω_L", color),
-              _line(closed, self.freq, "w", "load_db", "T_L → ω_L", COLORS["M"]),
-              _line(closed, self.freq, "w", "pi_ref_db", "PI: ω_ref → ω_L", COLORS["pi"],
+        rs = [self._line(closed, self.freq, "w", "ref_db", "ω_ref → ω_L", color),
+              self._line(closed, self.freq, "w", "load_db", "T_L → ω_L", COLORS["M"]),
+              self._line(closed, self.freq, "w", "pi_ref_db", "PI: ω_ref → ω_L", COLORS["pi"],
                     "dashed", 1),
-              _line(closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
+              self._line(closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
                     "dashed", 1)]
         _hover(closed, rs, "ω", "w")
         _legend(closed)
@@ -194,7 +206,7 @@ class ObserverFigures:
         speed = _fig(f"{label}: speeds", x_range=r["t"], y_range=r["speed"])
         torque = _fig(f"{label}: torques", x_range=r["t"], y_range=r["torque"])
         for f, lines in ((speed, SPEED_LINES), (torque, TORQUE_LINES)):
-            rs = [_line(f, self.time, "t", col, name, COLORS[c], dash, width)
+            rs = [self._line(f, self.time, "t", col, name, COLORS[c], dash, width)
                   for col, name, c, dash, width in lines]
             _hover(f, rs, "t", "t")
         _legend(speed)
@@ -213,9 +225,9 @@ class ObserverFigures:
         rs = []
         for kind, dash, c in (("nominal", "solid", self.color), ("real", "dashed", "black")):
             a, g = self.cdm[f"a_{kind}"], self.cdm[f"g_{kind}"]
-            rs += [_line(f, a, "i", "a", f"a_i/a_0 {kind}", c, dash),
-                   _line(f, g, "i", "g", f"γ_i {kind}", COLORS["M"], dash),
-                   _line(f, g, "i", "gs", f"γ_i* {kind}", COLORS["bare"], dash, 1)]
+            rs += [self._line(f, a, "i", "a", f"a_i/a_0 {kind}", c, dash),
+                   self._line(f, g, "i", "g", f"γ_i {kind}", COLORS["M"], dash),
+                   self._line(f, g, "i", "gs", f"γ_i* {kind}", COLORS["bare"], dash, 1)]
             f.scatter("i", "a", source=a, color=c, size=5)
             f.scatter("i", "g", source=g, color=COLORS["M"], size=5)
         _hover(f, rs, "i", "i")
@@ -236,7 +248,8 @@ class ObserverFigures:
         o = self.observer
         self._res = res
         if "time" in groups:
-            _assign(self.time, res.time[o])
+            rows = shown_rows(res.time[o])
+            _assign(self.time, {k: np.asarray(v)[rows] for k, v in res.time[o].items()})
         if "freq" in groups:
             _assign(self.freq, res.freq[o])
         if "poles" in groups:
@@ -259,6 +272,45 @@ class ObserverFigures:
         elif group == "freq" and self.built("freq"):
             for name, span in self.marks:
                 span.location = res.marks["omega_a" if name == "ω_a" else "omega_r"]
+
+
+#: Buckets of the time responses sent to the page: each keeps its first and last sample and
+#: every column's smallest and largest (so every peak and dip is drawn exactly), ~2-3 points a
+#: bucket. A plot a few hundred pixels wide shows no more, and a key press repaints faster.
+TIME_BUCKETS = 300
+
+
+def shown_rows(columns: dict, buckets: int = TIME_BUCKETS) -> np.ndarray:
+    """Rows of the time responses the plots show (sorted sample indices).
+
+    Parameters
+    ----------
+    columns : dict of str -> 1-D array
+        Columns of equal length n (``compute.Results.time[observer]``).
+    buckets : int
+        The samples are cut into this many runs of equal length (the last one shorter).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Every bucket's first and last index and the index of each column's minimum and
+        maximum in it; all indices when n <= 2 * buckets.
+    """
+    n = len(next(iter(columns.values())))
+    if n <= 2 * buckets:
+        return np.arange(n)
+    k = -(-n // buckets)                          # samples per bucket (ceil)
+    starts = np.arange(0, n, k)
+    rows = [starts, np.minimum(starts + k - 1, n - 1)]
+    for v in columns.values():
+        v = np.asarray(v, dtype=float)
+        pad = np.full(len(starts) * k - n, np.nan)
+        blocks = np.concatenate([v, pad]).reshape(len(starts), k)
+        finite = np.where(np.isfinite(blocks), blocks, np.nan)
+        if np.isnan(finite).all(axis=1).any():    # a bucket with no finite value: keep it all
+            return np.arange(n)
+        rows += [starts + np.nanargmin(finite, axis=1), starts + np.nanargmax(finite, axis=1)]
+    return np.unique(np.concatenate(rows))
 
 
 def _assign(source, data: dict) -> None:

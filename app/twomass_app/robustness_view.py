@@ -33,14 +33,14 @@ LOG_LO, LOG_HI = math.log10(0.05), math.log10(20.0)
 CELLS = (10, 20, 30, 50)
 BEYOND = 1e300     # stands for inf in the image (drawn in the mapper's high colour)
 #: Most integration steps one click may ask for (both observers, every cell): ~10x the default
-#: 30 x 30 map, 10-20 s on two cores. Heavier settings get fewer cells per axis.
+#: 30 x 30 map. Heavier settings get fewer cells per axis.
 MAX_MAP_STEPS = 20_000_000
 
 
 def map_steps(base: tm.Scenario, axis: str, n: int) -> int:
     """Integration steps of an n x n map of both observers (the cells' own step counts).
 
-    ~40 µs a cell: run it where the map runs, not on the event loop.
+    It builds every cell's Scenario: run it where the map runs, not on the event loop.
     """
     ratios = np.geomspace(*tm.robustness.RATIO_RANGE, n)
     errors = np.linspace(*tm.robustness.ERROR_RANGE, n)

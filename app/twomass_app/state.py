@@ -33,9 +33,9 @@ MAX_UNKNOWN_LISTED = 5
 #: A number as a link writes it: ASCII digits, one point, an exponent (no '_', no other digits).
 _NUMBER = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|inf|infinity|nan)",
                      re.ASCII | re.IGNORECASE)
-#: Most integration steps one simulation of the dashboard may take (it runs three per update
-#: and 24 in the Variants tab): ~0.1 s each here. Longer runs are for the API and the CLI
-#: (up to twomass.simulate.MAX_STEPS); a state that needs more has its t_end shortened.
+#: Most integration steps one simulation of the dashboard may take (it runs three per update and
+#: 24 in the Variants tab; its time is in benchmarks/RESULTS.md). Longer runs are for the API
+#: and the CLI (up to twomass.simulate.MAX_STEPS); a state that needs more has a shorter t_end.
 MAX_RUN_STEPS = 100_000
 #: The text fields and their choices (the view and the Scenario's).
 _CHOICES = {"view": VIEWS, **tm.scenario.CHOICES}
@@ -153,9 +153,8 @@ def _shown(text: str) -> str:
     return repr(text)
 
 
-def _parse_value(state_cls, name, text):
+def _parse_value(name, text):
     """Returns (value, note); value None with a note means: keep the default."""
-    p = state_cls.param[name]
     t = text.strip()
     choices = _CHOICES.get(name)
     if choices is not None:
@@ -391,7 +390,7 @@ def parse_query(query) -> tuple[dict, list[str]]:
             notices.append(f"{key}: a value of {len(texts[0])} characters is too long; "
                            "using the default")
             continue
-        value, note = _parse_value(DashboardState, key, texts[0])
+        value, note = _parse_value(key, texts[0])
         if note:
             notices.append(note + ("" if value is not None else "; using the default"))
         if value is not None:

@@ -234,7 +234,7 @@ class ExportView(pn.viewable.Viewer):
             exports.export_buttons(lambda: self.store.state, self.store.results_of_state),
             pn.Row(pn.pane.Markdown("**Load parameters (JSON):**"),
                    exports.import_widget(self.import_values)),
-            sizing_mode="stretch_width")
+            sizing_mode="stretch_width", name="export")
 
 
 class UploadGuard:

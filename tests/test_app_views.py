@@ -1,0 +1,130 @@
+"""The dashboard as views on one store: what each view shows follows the store, the hidden tabs
+are built while the server is idle, and the idle work yields to a busy event loop."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import twomass as tm
+from _shown import assert_shown, columns_of
+
+
+@pytest.fixture()
+def dash():
+    from twomass_app.dashboard import Dashboard
+
+    return Dashboard()
+
+
+# -- idle prefetch ----------------------------------------------------------------------------
+class FakeDoc:
+    """Records timeout callbacks; the test runs them with the clock it wants."""
+
+    def __init__(self):
+        self.calls = []
+
+    def add_timeout_callback(self, fn, ms):
+        self.calls.append((fn, ms))
+
+
+def test_idle_steps_run_one_at_a_time_and_wait_while_the_loop_is_busy(monkeypatch):
+    from twomass_app import dashboard
+
+    clock = [100.0]
+    monkeypatch.setattr(dashboard.time, "monotonic", lambda: clock[0])
+    ran = []
+    doc = FakeDoc()
+    idle = dashboard.IdleSteps(doc, [lambda: ran.append(1), lambda: ran.append(2)],
+                               delay_ms=100, late_ms=30)
+    idle.start()
+    assert doc.calls[-1][1] == 100 and ran == []
+    clock[0] += 0.100 + 0.010                        # on time (10 ms late): the first step runs
+    doc.calls[-1][0]()
+    assert ran == [1] and doc.calls[-1][1] == 100
+    clock[0] += 0.100 + 0.200                        # 200 ms late: the loop was busy, wait 2x
+    doc.calls[-1][0]()
+    assert ran == [1] and doc.calls[-1][1] == 200
+    clock[0] += 0.200 + 0.500                        # still busy: 4x
+    doc.calls[-1][0]()
+    assert ran == [1] and doc.calls[-1][1] == 400
+    clock[0] += 0.400                                # idle: the second step, then the end
+    doc.calls[-1][0]()
+    assert ran == [1, 2] and not idle.done
+    clock[0] += 0.100
+    doc.calls[-1][0]()
+    assert idle.done and len(doc.calls) == 5            # nothing scheduled after the end
+
+
+def test_the_prefetch_prepares_every_hidden_tab_outside_the_document(dash):
+    from bokeh.document import Document
+    from twomass_app.dashboard import MAIN_TABS
+
+    doc = Document()
+    doc.add_root(dash.__panel__().get_root(doc))
+    models = len(doc.models)
+    fast = dash.compare.columns["fast"]
+    assert not fast.figs.built("freq")
+    for step in dash.prefetch_steps():
+        step()
+    for column in dash.compare.columns.values():
+        assert all(column.figs.built(g) for g in ("time", "freq", "poles", "cdm"))
+        assert not any(column.boxes[g].objects for g in ("freq", "poles", "cdm"))
+    assert set(dash.views) == set(MAIN_TABS) and not any(b.objects for b in dash.boxes.values())
+    assert len(doc.models) == models                  # nothing was sent
+    assert dash.store.variants is None                # the Variants table waits to be opened
+    fast.tabs.active = 1                              # opened: its figures and data go
+    assert fast.boxes["freq"].objects and len(doc.models) > models
+    w = fast.figs.freq.data["w"]
+    assert len(w) == 400 and w[0] == pytest.approx(1e-2, rel=1e-12)   # ω grid (J, K_s = 1)
+
+
+# -- views follow the store -------------------------------------------------------------------
+def test_the_gains_tables_show_the_store_results_of_each_change(dash):
+    from twomass_app.tables import gains_html, gains_rows
+
+    for R0 in (0.5, 4.0):
+        dash.state.inertia_ratio = R0
+        res = dash.store.results
+        for o in ("fast", "slow"):
+            want = gains_html(o, gains_rows(res.gains[o], res.metrics[o], res.metrics["pi"],
+                                            res.verdict[o], res.notes[o]))
+            assert dash.compare.columns[o].gains.pane.object == want
+        # the fast design's K of the new R0, eq. (9): K = (H^2 - 1)/R0 with H = 0.8·√5
+        assert f">{(0.8 ** 2 * 5 - 1) / R0:.5g}<" in dash.compare.columns["fast"].gains.pane.object
+
+
+def test_the_view_switch_recomputes_nothing(dash):
+    res = dash.store.results
+    data = dash.compare.figs["fast"].time.data["omega_L"]
+    for view in ("fast", "slow", "both"):
+        dash.state.view = view
+        assert dash.store.results is res
+        assert dash.compare.figs["fast"].time.data["omega_L"] is data
+    assert dash.compare.columns["fast"].layout.visible and dash.compare.columns["slow"].layout.visible
+
+
+def test_a_link_is_applied_before_the_first_computation(monkeypatch):
+    from twomass_app import store as store_mod
+    from twomass_app.dashboard import Dashboard
+
+    computed = []
+    real = store_mod.compute_scenarios
+    monkeypatch.setattr(store_mod, "compute_scenarios",
+                        lambda scen: computed.append(scen["fast"].inertia_ratio) or real(scen))
+    d = Dashboard(query="inertia_ratio=3&err_JL=-0.1")
+    assert computed == [3.0]                          # once, for the link's state
+    sim = tm.simulate(d.state.scenario("fast"))
+    assert_shown(d.compare.figs["fast"].time.data, columns_of(sim))
+
+
+def test_the_store_refuses_a_value_its_parameter_cannot_hold():
+    from twomass_app.state import DashboardState
+
+    s = DashboardState()
+    for name, bad in (("err_JL", math.nan), ("err_JL", True), ("K_s", math.inf),
+                      ("torque_limit", math.nan), ("inertia_ratio", 0.0)):
+        with pytest.raises(ValueError):
+            setattr(s, name, bad)
+    s.torque_limit = math.inf                         # "off" is a value of the torque limit
+    assert s.torque_limit == math.inf and s.err_JL == 0.2
