@@ -349,3 +349,24 @@ def test_a_file_too_large_to_send_gets_a_notice_and_the_page_lives(app_page, que
         .data.omega_L; return d.length > 0 && d[d.length - 1] !== old; }""",
                         arg=float(before[-1]), timeout=TIMEOUT_MS)
     app_page.assert_clean()
+
+
+def test_copy_link_copies_the_full_state_of_the_page(app_page, query_keys):
+    """The Copy-link button (a plain button in the page) puts the page's address, which holds
+    every field, on the clipboard; keyboard users reach it with Tab and press it with Enter."""
+    app_page.context.grant_permissions(["clipboard-read", "clipboard-write"])
+    app_page.open("?inertia_ratio=3&err_JL=-0.1", keys=query_keys)
+    p = app_page.page
+    button = p.get_by_role("button", name="Copy link")
+    button.focus()
+    assert p.evaluate("() => { let a = document.activeElement; while (a && a.shadowRoot && "
+                      "a.shadowRoot.activeElement) a = a.shadowRoot.activeElement; "
+                      "return a.textContent; }") == "Copy link"
+    p.keyboard.press("Enter")
+    p.wait_for_function("async () => (await navigator.clipboard.readText()) === location.href",
+                        timeout=TIMEOUT_MS, polling=100)
+    copied = dict(parse_qsl(urlparse(p.evaluate("() => navigator.clipboard.readText()")).query))
+    assert list(copied) == list(query_keys)
+    assert copied["inertia_ratio"] == "3.0" and copied["err_JL"] == "-0.1"
+    assert app_page.dialogs == []                     # no prompt: the clipboard took it
+    app_page.assert_clean()

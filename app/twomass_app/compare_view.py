@@ -117,7 +117,7 @@ class CompareView(pn.viewable.Viewer):
         self.ranges = RangeFitter(ranges)
         self.columns = {o: ObserverColumn(store, o, ranges) for o in OBSERVERS}
         fast, slow = (self.columns[o].tabs for o in OBSERVERS)
-        fast.jslink(slow, active="active", bidirectional=True)
+        # (no jslink: Panel walks the whole document for its links on every layout change)
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")

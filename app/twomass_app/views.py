@@ -129,6 +129,12 @@ class BusyView(pn.viewable.Viewer):
         return self.pane
 
 
+_COPY_CSS = """
+.tm-copy { background: #0072b5; color: #fff; border: 1px solid #0072b5; border-radius: 4px;
+           font: inherit; font-size: 14px; padding: 6px 16px; cursor: pointer; }
+.tm-copy:hover { background: #005a8f; }
+.tm-copy:focus-visible { outline: 2px solid #1a1a1a; outline-offset: 2px; }
+"""
 _COPY_JS = """
 const url = window.location.href;
 function fallback() { window.prompt('Copy this link:', url); }
@@ -162,8 +168,11 @@ class PageLink(pn.viewable.Viewer):
         self.loaded = False
         self.source = ColumnDataSource(name="url_state", data={"query": [""]})
         self.source.js_on_change("data", CustomJS(code=_URL_JS))
-        self.copy = pn.widgets.Button(label="Copy link", color="primary", width=110)
-        self.copy.js_on_click(code=_COPY_JS)
+        # a plain button in the page, not a Panel Button with js_on_click: any Panel link makes
+        # Panel walk the whole document for links on every later layout change (a tab opening)
+        self.copy = pn.pane.HTML(
+            f'<button type="button" class="tm-copy" onclick="{html.escape(_COPY_JS, quote=True)}">'
+            "Copy link</button>", stylesheets=[_COPY_CSS], margin=(5, 10))
         store.state.param.watch(lambda *events: self.publish(), list(QUERY_KEYS))
 
     @property
