@@ -19,7 +19,6 @@ the values last accepted, and the work budget):
 """
 from __future__ import annotations
 
-import html
 import logging
 import re
 from functools import partial
@@ -229,19 +228,6 @@ class Store(param.Parameterized):
     def close(self) -> None:
         """The page has closed: drop its waiting computations."""
         self.jobs.close()
-
-    # -- what the notice says ----------------------------------------------------------------
-    def notice_html(self) -> str:
-        """The notices and the error as the page's alert ('' when there is nothing to say)."""
-        parts = list(self.notices)
-        if self.error:
-            shown = "showing the last valid one" if self.results is not None else \
-                "nothing to show yet"
-            parts.append(f"Cannot compute this combination ({shown}): {self.error}")
-        if not parts:
-            return ""
-        return ('<div class="tm-notice" role="alert">'
-                + "".join(f"<p>{html.escape(p)}</p>" for p in parts) + "</div>")
 
 
 def _attempt(fn, *args):

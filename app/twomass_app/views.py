@@ -42,8 +42,21 @@ class NoticeView(pn.viewable.Viewer):
         store.param.watch(self._show, ["notices", "error", "results"])
         self._show()
 
+    def html(self) -> str:
+        """The notices and the error as the page's alert ('' when there is nothing to say)."""
+        store = self.store
+        parts = list(store.notices)
+        if store.error:
+            shown = "showing the last valid one" if store.results is not None else \
+                "nothing to show yet"
+            parts.append(f"Cannot compute this combination ({shown}): {store.error}")
+        if not parts:
+            return ""
+        return ('<div class="tm-notice" role="alert">'
+                + "".join(f"<p>{html.escape(p)}</p>" for p in parts) + "</div>")
+
     def _show(self, *events) -> None:
-        text = self.store.notice_html()
+        text = self.html()
         with pn.io.hold():
             if self.pane.object != text:
                 self.pane.object = text
