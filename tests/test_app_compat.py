@@ -10,6 +10,7 @@ import asyncio
 import json
 import logging
 import re
+import threading
 import warnings
 from pathlib import Path
 
@@ -73,7 +74,22 @@ def _handled_delays(base):
         finally:
             await s.close()
         return delays
-    return asyncio.run(go())
+
+    # on a loop of its own thread: Playwright's sync API may hold this thread's loop (the
+    # session's browser fixture, once a browser test of the run has started it)
+    out = {}
+
+    def run():
+        try:
+            out["delays"] = asyncio.run(go())
+        except BaseException as exc:     # noqa: BLE001 - re-raised below
+            out["error"] = exc
+    worker = threading.Thread(target=run)
+    worker.start()
+    worker.join(300)
+    if "error" in out:
+        raise out["error"]
+    return out["delays"]
 
 
 @pytest.mark.browser

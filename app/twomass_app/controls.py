@@ -1,10 +1,13 @@
 """The left panel: a widget per state field, made from the state's parameters.
 
-Plain fields get ``Widget.from_param(state.param.<field>)`` (label, range, step and value
-come from :class:`~.state.DashboardState`; the widget and the field follow each other). Three
-fields need a control of two widgets, each a small composite :class:`~panel.viewable.Viewer`
-on the store (Panel docs: ``how_to/custom_components/custom_viewer.md``):
+Checkboxes, radio buttons and number inputs are ``Widget.from_param(state.param.<field>)``
+(:func:`plain`: label, range, step and value come from :class:`~.state.DashboardState`; the
+widget and the field follow each other). The others are small composite
+:class:`~panel.viewable.Viewer` views on the store (Panel docs:
+``how_to/custom_components/custom_viewer.md``), their range, step and label also from the
+field's parameter:
 
+- :class:`FieldSlider`: a number on a slider (which keeps its steps' float noise to itself);
 - :class:`LogSlider`: the inertia ratio R0 on a log10 slider;
 - :class:`OptionalNumber`: "from the design" (checkbox) or a number (slider): ``slow_r``,
   ``fast_H``;

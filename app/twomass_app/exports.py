@@ -510,8 +510,7 @@ def export_buttons(get_state: Callable[[], DashboardState],
              ("gains", "Gains (CSV)", gains_file),
              ("report", "Report (HTML)", report_file)]
     buttons = [pn.widgets.FileDownload(callback=cb, filename=FILENAMES[k], label=label,
-                                       button_type="default", embed=False, auto=True,
-                                       name=f"download_{k}", width=170)
+                                       color="default", embed=False, auto=True, width=170)
                for k, label, cb in specs]
     return pn.Row(*buttons, name="exports")
 
@@ -572,7 +571,7 @@ def import_widget(apply_values: Callable[[dict, list, str | None], None]):
 
     from .compat import guard_client_changes
 
-    widget = pn.widgets.FileInput(accept=".json", multiple=False, name="import_params",
+    widget = pn.widgets.FileInput(accept=".json", multiple=False,
                                   label="Parameter file (.json)")
 
     def _on_upload(event):
