@@ -128,3 +128,17 @@ def test_the_store_refuses_a_value_its_parameter_cannot_hold():
             setattr(s, name, bad)
     s.torque_limit = math.inf                         # "off" is a value of the torque limit
     assert s.torque_limit == math.inf and s.err_JL == 0.2
+
+
+def test_nothing_in_the_page_is_a_panel_link(dash):
+    # a Panel link (jslink, js_on_click) anywhere in the page makes Panel walk the whole
+    # document for links on every layout change, e.g. on every tab opening
+    from panel.links import Callback, Link
+
+    for step in dash.prefetch_steps():
+        step()
+    for i in range(1, len(dash.main_tabs)):
+        dash.main_tabs.active = i
+    objects = dash.__panel__().select()
+    linked = [o for o in objects if o in Link.registry or o in Callback.registry]
+    assert objects and linked == []
