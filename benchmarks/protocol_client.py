@@ -291,3 +291,24 @@ async def page_time(url: str, timeout: float = 60.0) -> float:
         return time.perf_counter() - t0
     finally:
         await s.close()
+
+
+def run_in_thread(coro, timeout: float = 300.0):
+    """Run a coroutine on an event loop of its own thread and return its result (re-raising its
+    error): for callers whose thread may already run a loop (Playwright's sync API holds one)."""
+    import asyncio
+    import threading
+
+    out = {}
+
+    def target():
+        try:
+            out["value"] = asyncio.run(coro)
+        except BaseException as exc:     # noqa: BLE001 - re-raised below
+            out["error"] = exc
+    worker = threading.Thread(target=target)
+    worker.start()
+    worker.join(timeout)
+    if "error" in out:
+        raise out["error"]
+    return out.get("value")

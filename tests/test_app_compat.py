@@ -6,11 +6,9 @@ headless Chromium; that the dashboard installs the paint shim is checked in its 
 ``test_app_browser.test_page_loads_clean_local_only_and_url_has_full_state``.
 """
 import ast
-import asyncio
 import json
 import logging
 import re
-import threading
 import warnings
 from pathlib import Path
 
@@ -56,7 +54,7 @@ def test_another_version_is_named_in_a_warning_and_the_log(compat, monkeypatch, 
 def _handled_delays(base):
     """Server-side delay (ms) between a browser's value change arriving and the slider's watcher
     running, five changes per slider of tests/apps/debounce_app.py, over the Bokeh protocol."""
-    from protocol_client import Session, find_models
+    from protocol_client import Session, find_models, run_in_thread
 
     async def go():
         s = Session(f"{base}/debounce_app", source="handled", slider_title="Panel default")
@@ -77,19 +75,7 @@ def _handled_delays(base):
 
     # on a loop of its own thread: Playwright's sync API may hold this thread's loop (the
     # session's browser fixture, once a browser test of the run has started it)
-    out = {}
-
-    def run():
-        try:
-            out["delays"] = asyncio.run(go())
-        except BaseException as exc:     # noqa: BLE001 - re-raised below
-            out["error"] = exc
-    worker = threading.Thread(target=run)
-    worker.start()
-    worker.join(300)
-    if "error" in out:
-        raise out["error"]
-    return out["delays"]
+    return run_in_thread(go())
 
 
 @pytest.mark.browser

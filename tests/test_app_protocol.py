@@ -16,11 +16,10 @@ import html
 import json
 import math
 import re
-import threading
 from pathlib import Path
 
 import pytest
-from protocol_client import Session, _find
+from protocol_client import Session, _find, run_in_thread
 
 pytestmark = pytest.mark.browser     # needs a served app (no browser, but the same fixture)
 
@@ -90,19 +89,7 @@ def _resent(messages, model_id, attr):
 
 def _run(coro):
     """Run a coroutine on a loop of its own thread (Playwright may hold this thread's loop)."""
-    result = {}
-
-    def target():
-        try:
-            result["value"] = asyncio.run(coro)
-        except BaseException as exc:     # noqa: BLE001 - re-raised below
-            result["error"] = exc
-    t = threading.Thread(target=target)
-    t.start()
-    t.join(300)
-    if "error" in result:
-        raise result["error"]
-    return result.get("value")
+    return run_in_thread(coro)
 
 
 #: (model type, title/label, property, bad value, the control named in the notice, value in use)
