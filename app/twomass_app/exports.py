@@ -190,7 +190,7 @@ def params_from_json(text) -> tuple[dict, list[str]]:
     values, notices : dict, list of str
         ``values`` holds only the file's valid fields (``slow_r`` None for r = p,
         ``torque_limit`` inf for no limit); the caller keeps every other field as it is and
-        checks the combination (``Dashboard.apply_values``). ``notices`` names everything that
+        checks the combination (``Store.apply``). ``notices`` names everything that
         was not taken as given, and says when nothing could be read.
     """
     nothing = "; nothing changed"
