@@ -28,7 +28,7 @@ import param
 from bokeh.models import CustomJSTickFormatter
 
 from .compat import guard_client_changes, skip_server_debounce
-from .state import check_value, value_text
+from .state import check_value, same, value_text
 
 SLIDER_WIDTH = 290
 
@@ -80,13 +80,6 @@ def refusal(prop: str, raw, why: str) -> str:
         text = f"a {int(raw.bit_length() * 0.30103) + 1}-digit number" if big else str(raw)[:40]
         return f"{text!r} {why}"
     return f"the page cannot change its {prop!r}"
-
-
-def same(a, b) -> bool:
-    """Equal, or floats within the noise that :func:`clean` removes (no echo to the browser)."""
-    if isinstance(a, float) and isinstance(b, float) and math.isfinite(a) and math.isfinite(b):
-        return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
-    return type(a) is type(b) and a == b
 
 
 def show_on_slider(slider, value: float, soft: tuple[float, float]) -> None:

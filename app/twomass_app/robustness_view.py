@@ -18,9 +18,9 @@ from bokeh.plotting import figure
 import twomass as tm
 
 from .compat import guard_client_changes
-from .controls import refusal, same
+from .controls import refusal
 from .jobs import MAPS, Busy, MapJob
-from .state import FIELDS, value_text
+from .state import FIELDS, same, value_text
 
 OBSERVERS = ("fast", "slow")
 AXES = {"err_JL": "load inertia error", "err_JM": "motor inertia error",

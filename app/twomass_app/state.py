@@ -120,6 +120,14 @@ class DashboardState(param.Parameterized):
         return {name: getattr(self, name) for name in QUERY_KEYS}
 
 
+def same(a, b) -> bool:
+    """Equal, or floats within the noise of a slider's steps (relative 1e-9): a field value
+    that is the same to the user (nothing to set, nothing to send back)."""
+    if isinstance(a, float) and isinstance(b, float) and math.isfinite(a) and math.isfinite(b):
+        return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+    return type(a) is type(b) and a == b
+
+
 def _format(name, value) -> str:
     if name == "torque_limit" and math.isinf(value):
         return "off"

@@ -27,9 +27,8 @@ import panel as pn
 import param
 
 from .compute import Results, compute_scenarios, scenarios, variants_of
-from .controls import same
 from .jobs import Latest
-from .state import FIELDS, DashboardState, parse_query, run_steps, settle
+from .state import FIELDS, DashboardState, parse_query, run_steps, same, settle
 
 log = logging.getLogger("twomass.app")
 

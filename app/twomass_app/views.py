@@ -20,8 +20,8 @@ import twomass as tm
 from . import exports
 from .compat import guard_client_changes
 from .compute import VARIANT_METRICS
-from .controls import refusal, same
-from .state import FIELDS, QUERY_KEYS, to_query, value_text
+from .controls import refusal
+from .state import FIELDS, QUERY_KEYS, same, to_query, value_text
 from .tables import table_pane, variants_html
 
 _NOTICE_CSS = """
