@@ -50,11 +50,11 @@ class Client(Session):
 
     async def send(self, model: dict, attr: str, value) -> list[tuple[str, dict]]:
         """Set one property; the server's messages until 0.3 s after its notice or its error
-        (1.5 s at most): [(msgtype, content)]."""
+        (5 s at most: the server may be busy with other sessions): [(msgtype, content)]."""
         await self._send("PATCH-DOC", {"events": [{
             "kind": "ModelChanged", "model": {"id": model["id"]}, "attr": attr, "new": value}]})
         out, loop = [], asyncio.get_running_loop()
-        deadline = loop.time() + 1.5
+        deadline = loop.time() + 5.0
         while True:
             try:
                 msgtype, content = await self._next(deadline - loop.time())

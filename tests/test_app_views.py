@@ -142,3 +142,27 @@ def test_nothing_in_the_page_is_a_panel_link(dash):
     objects = dash.__panel__().select()
     linked = [o for o in objects if o in Link.registry or o in Callback.registry]
     assert objects and linked == []
+
+
+def test_sessions_ending_together_share_one_garbage_collection(monkeypatch):
+    # a full collection holds the event loop for a few hundred ms with pages alive: a class
+    # ending its sessions together must not pay it once per session
+    import gc
+
+    from twomass_app import dashboard
+
+    runs, timers = [], []
+
+    class Loop:
+        def call_later(self, delay, fn):
+            timers.append((delay, fn))
+
+    monkeypatch.setattr(gc, "collect", lambda: runs.append(1))
+    release = dashboard._Release()
+    for _ in range(25):                      # 25 sessions end within the delay
+        release.request(Loop())
+    assert len(timers) == 1 and timers[0][0] == dashboard.RELEASE_DELAY_S and runs == []
+    timers[0][1]()
+    assert runs == [1] and not release.pending
+    release.request(Loop())                  # a later session: a collection of its own
+    assert len(timers) == 2

@@ -75,16 +75,46 @@ class IdleSteps:
         self._wait(self.delay_ms)
 
 
-def release_memory(session_context) -> None:
-    """After a session ends: collect garbage and hand freed heap back to the OS (glibc)."""
-    import ctypes
-    import gc
+class _Release:
+    """One garbage collection for a burst of ended sessions.
 
-    gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc
-        pass
+    A full collection of a process serving pages holds its event loop for a few hundred ms
+    (benchmarks/RESULTS.md); a class closing its laptops ends tens of sessions within seconds.
+    So an ended session asks for a collection :data:`RELEASE_DELAY_S` later, and the sessions
+    that end before it runs share it.
+    """
+
+    def __init__(self):
+        self.pending = False
+
+    def request(self, loop) -> None:
+        if not self.pending:
+            self.pending = True
+            loop.call_later(RELEASE_DELAY_S, self.run)
+
+    def run(self) -> None:
+        import ctypes
+        import gc
+
+        self.pending = False
+        gc.collect()
+        try:
+            ctypes.CDLL("libc.so.6").malloc_trim(0)   # hand freed heap back to the OS (glibc)
+        except (OSError, AttributeError):  # not glibc
+            pass
+
+
+#: Seconds from a session's end to the collection it asked for.
+RELEASE_DELAY_S = 2.0
+_RELEASE = _Release()
+
+
+def release_memory(session_context) -> None:
+    """After a session ends (``pn.state.on_session_destroyed``): collect garbage and hand freed
+    heap back to the OS, once for all the sessions that end within :data:`RELEASE_DELAY_S`."""
+    from tornado.ioloop import IOLoop
+
+    _RELEASE.request(IOLoop.current())
 
 
 class Dashboard(pn.viewable.Viewer):
