@@ -203,8 +203,7 @@ def tab_openings(browser, url):
         page = browser.new_page(viewport={"width": 1500, "height": 1200})
         page.goto(url)
         _loaded(page, APP_SOURCES)
-        # a user who opens a tab a few seconds after the page: the page prepares its hidden
-        # tabs on the server meanwhile (Dashboard.prefetch_steps, while the server is idle)
+        # a user who opens a tab a few seconds after the page loaded
         page.wait_for_timeout(IDLE_BEFORE_TAB_MS)
         page.evaluate(_PAINTED)
         tab = "Variants" if name == "Variants table" else name

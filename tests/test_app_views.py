@@ -1,5 +1,5 @@
-"""The dashboard as views on one store: what each view shows follows the store, the hidden tabs
-are built while the server is idle, and the idle work yields to a busy event loop."""
+"""The dashboard as views on one store: what each view shows follows the store, a hidden tab
+joins the page when it is opened, and ended sessions do not stall the event loop."""
 from __future__ import annotations
 
 import math
@@ -17,46 +17,8 @@ def dash():
     return Dashboard()
 
 
-# -- idle prefetch ----------------------------------------------------------------------------
-class FakeDoc:
-    """Records timeout callbacks; the test runs them with the clock it wants."""
-
-    def __init__(self):
-        self.calls = []
-
-    def add_timeout_callback(self, fn, ms):
-        self.calls.append((fn, ms))
-
-
-def test_idle_steps_run_one_at_a_time_and_wait_while_the_loop_is_busy(monkeypatch):
-    from twomass_app import dashboard
-
-    clock = [100.0]
-    monkeypatch.setattr(dashboard.time, "monotonic", lambda: clock[0])
-    ran = []
-    doc = FakeDoc()
-    idle = dashboard.IdleSteps(doc, [lambda: ran.append(1), lambda: ran.append(2)],
-                               delay_ms=100, late_ms=30)
-    idle.start()
-    assert doc.calls[-1][1] == 100 and ran == []
-    clock[0] += 0.100 + 0.010                        # on time (10 ms late): the first step runs
-    doc.calls[-1][0]()
-    assert ran == [1] and doc.calls[-1][1] == 100
-    clock[0] += 0.100 + 0.200                        # 200 ms late: the loop was busy, wait 2x
-    doc.calls[-1][0]()
-    assert ran == [1] and doc.calls[-1][1] == 200
-    clock[0] += 0.200 + 0.500                        # still busy: 4x
-    doc.calls[-1][0]()
-    assert ran == [1] and doc.calls[-1][1] == 400
-    clock[0] += 0.400                                # idle: the second step, then the end
-    doc.calls[-1][0]()
-    assert ran == [1, 2] and not idle.done
-    clock[0] += 0.100
-    doc.calls[-1][0]()
-    assert idle.done and len(doc.calls) == 5            # nothing scheduled after the end
-
-
-def test_the_prefetch_prepares_every_hidden_tab_outside_the_document(dash):
+# -- tabs join the document when opened -----------------------------------------------------
+def test_a_hidden_tab_joins_the_document_when_it_is_opened(dash):
     from bokeh.document import Document
     from twomass_app.dashboard import MAIN_TABS
 
@@ -64,19 +26,16 @@ def test_the_prefetch_prepares_every_hidden_tab_outside_the_document(dash):
     doc.add_root(dash.__panel__().get_root(doc))
     models = len(doc.models)
     fast = dash.compare.columns["fast"]
-    assert not fast.figs.built("freq")
-    for step in dash.prefetch_steps():
-        step()
-    for column in dash.compare.columns.values():
-        assert all(column.figs.built(g) for g in ("time", "freq", "poles", "cdm"))
-        assert not any(column.boxes[g].objects for g in ("freq", "poles", "cdm"))
-    assert set(dash.views) == set(MAIN_TABS) and not any(b.objects for b in dash.boxes.values())
-    assert len(doc.models) == models                  # nothing was sent
-    assert dash.store.variants is None                # the Variants table waits to be opened
+    assert not fast.figs.built("freq") and not any(b.objects for b in dash.boxes.values())
     fast.tabs.active = 1                              # opened: its figures and data go
+    dash.compare._on_tab(type("Event", (), {"new": 1})())
     assert fast.boxes["freq"].objects and len(doc.models) > models
     w = fast.figs.freq.data["w"]
     assert len(w) == 400 and w[0] == pytest.approx(1e-2, rel=1e-12)   # ω grid (J, K_s = 1)
+    for i, name in enumerate(MAIN_TABS[1:], 1):
+        dash.main_tabs.active = i
+        assert len(dash.boxes[name].objects) == 1 and name in dash.views
+    assert dash.store.variants is not None            # computed while its tab was open
 
 
 # -- views follow the store -------------------------------------------------------------------
@@ -135,8 +94,9 @@ def test_nothing_in_the_page_is_a_panel_link(dash):
     # document for links on every layout change, e.g. on every tab opening
     from panel.links import Callback, Link
 
-    for step in dash.prefetch_steps():
-        step()
+    for column in dash.compare.columns.values():
+        for g in ("freq", "poles", "cdm"):
+            column.build(g)
     for i in range(1, len(dash.main_tabs)):
         dash.main_tabs.active = i
     objects = dash.__panel__().select()

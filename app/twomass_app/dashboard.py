@@ -20,8 +20,6 @@ Export / import    :class:`.views.ExportView`
 """
 from __future__ import annotations
 
-import time
-
 import panel as pn
 
 from . import theory
@@ -32,47 +30,6 @@ from .store import Store
 from .views import BusyView, ExportView, NoticeView, PageLink, PresetView, UploadGuard, VariantsView
 
 MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
-
-
-class IdleSteps:
-    """Run steps one at a time on a page's event loop, each when the loop is idle.
-
-    A step runs ``delay_ms`` after the last one ended; if the loop was busy meanwhile (the
-    callback comes more than ``late_ms`` late: other pages' updates, a page being built), it
-    waits twice as long and tries again, so this work never delays anyone's update by more than
-    one step.
-
-    Parameters
-    ----------
-    doc : bokeh.document.Document
-    steps : iterable of callables
-    delay_ms, late_ms : float
-    """
-
-    def __init__(self, doc, steps, delay_ms: float = 120.0, late_ms: float = 30.0):
-        self.doc, self.steps = doc, iter(steps)
-        self.delay_ms, self.late_ms = delay_ms, late_ms
-        self.done = False
-
-    def start(self) -> None:
-        self._wait(self.delay_ms)
-
-    def _wait(self, ms: float) -> None:
-        self._due = time.monotonic() + ms / 1000
-        self._ms = ms
-        self.doc.add_timeout_callback(self._tick, int(ms))
-
-    def _tick(self) -> None:
-        if (time.monotonic() - self._due) * 1000 > self.late_ms:      # the loop was busy
-            self._wait(min(2 * self._ms, 4000.0))
-            return
-        step = next(self.steps, None)
-        if step is None:
-            self.done = True
-            return
-        with pn.io.hold():
-            step()
-        self._wait(self.delay_ms)
 
 
 class _Release:
@@ -187,30 +144,14 @@ class Dashboard(pn.viewable.Viewer):
         if not notices:
             self.main_tabs.active = 0
 
-    def prefetch_steps(self) -> list:
-        """What a page prepares after it has loaded, while its server is idle: the figures of
-        the Compare sub-tabs and the views of the other top-level tabs, as Python objects.
-
-        They are not put into the document: hidden views in the page would slow every later
-        update in the browser (benchmarks/RESULTS.md); opening a tab then sends only its
-        models.
-        """
-        steps = [lambda g=g: [c.figs.figures(g) for c in self.compare.columns.values()]
-                 for g in ("freq", "poles", "cdm")]
-        return steps + [lambda name=name: self._view(name) for name in MAIN_TABS[1:]]
-
     def _fill(self, name: str) -> None:
         if not self.boxes[name].objects:
             self.boxes[name].objects = [self._view(name)]
 
     def page_loaded(self) -> None:
         """Call once the browser has the document (``pn.state.onload``): the URL gets the full
-        query, and the hidden tabs are prepared while the server is idle."""
+        query."""
         self.link.page_loaded()
-        doc = pn.state.curdoc
-        if doc is not None and doc.session_context is not None:
-            self.prefetch = IdleSteps(doc, self.prefetch_steps())
-            self.prefetch.start()
 
     def close(self) -> None:
         """The page has closed: drop its waiting computations and its map."""
