@@ -119,7 +119,7 @@ def test_sessions_ending_together_share_one_garbage_collection(monkeypatch):
 
     monkeypatch.setattr(gc, "collect", lambda: runs.append(1))
     release = dashboard._Release()
-    for _ in range(25):                      # 25 sessions end within the delay
+    for _ in range(25):                      # 25 sessions end in one sweep
         release.request(Loop())
     assert len(timers) == 1 and timers[0][0] == dashboard.RELEASE_DELAY_S and runs == []
     timers[0][1]()

@@ -36,9 +36,11 @@ class _Release:
     """One garbage collection for a burst of ended sessions.
 
     A full collection of a process serving pages holds its event loop for a few hundred ms
-    (benchmarks/RESULTS.md); a class closing its laptops ends tens of sessions within seconds.
-    So an ended session asks for a collection :data:`RELEASE_DELAY_S` later, and the sessions
-    that end before it runs share it.
+    (benchmarks/RESULTS.md), and the server ends its unused or expired sessions in sweeps (a
+    class closing its laptops: tens at once). So an ended session asks for a collection on the
+    loop's next turn (:data:`RELEASE_DELAY_S` later), and the sessions of the same sweep share
+    it. (Later than that, the collection lands on another page's work at random: a 2 s delay
+    made a new visitor's page wait behind it in test_app_server_safety.)
     """
 
     def __init__(self):
@@ -61,14 +63,14 @@ class _Release:
             pass
 
 
-#: Seconds from a session's end to the collection it asked for.
-RELEASE_DELAY_S = 2.0
+#: Seconds from a session's end to the collection it asked for (the loop's next turn).
+RELEASE_DELAY_S = 0.0
 _RELEASE = _Release()
 
 
 def release_memory(session_context) -> None:
     """After a session ends (``pn.state.on_session_destroyed``): collect garbage and hand freed
-    heap back to the OS, once for all the sessions that end within :data:`RELEASE_DELAY_S`."""
+    heap back to the OS, once for all the sessions that the server ends in one sweep."""
     from tornado.ioloop import IOLoop
 
     _RELEASE.request(IOLoop.current())
