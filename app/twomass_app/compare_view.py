@@ -116,8 +116,6 @@ class CompareView(pn.viewable.Viewer):
         ranges = shared_ranges()
         self.ranges = RangeFitter(ranges)
         self.columns = {o: ObserverColumn(store, o, ranges) for o in OBSERVERS}
-        fast, slow = (self.columns[o].tabs for o in OBSERVERS)
-        # (no jslink: Panel walks the whole document for its links on every layout change)
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
@@ -137,7 +135,11 @@ class CompareView(pn.viewable.Viewer):
                 column.new_results()
 
     def _on_tab(self, event) -> None:
-        """Both columns show the same tab; its data is sent now if it changed while hidden."""
+        """Both columns show the same tab; its data is sent now if it changed while hidden.
+
+        Followed on the server, not with ``jslink``: a Panel link makes Panel walk the whole
+        document for links on every later layout change.
+        """
         with pn.io.hold():
             for column in self.columns.values():
                 if column.tabs.active != event.new:   # (param.trigger fires even an equal value)

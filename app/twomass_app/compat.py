@@ -149,9 +149,10 @@ def guard_client_changes(widget, on_refused: Callable[[str, object], None],
     on_refused : callable
     check : callable, optional
         ``check(value) -> value`` for the widget's ``value`` (and ``value_throttled``) as Panel
-        mapped it: returns the value to take (e.g. without the float noise of slider steps) or
-        raises ``ValueError`` to refuse it; ``on_refused(property, raw, reason)`` is then called
-        with the error's text as a third argument.
+        mapped it: returns the value to take or raises ``ValueError`` to refuse it;
+        ``on_refused(property, raw, reason)`` is then called with the error's text as a third
+        argument. Return the value as it came: a changed value is sent back to the browser,
+        where it can arrive after the next change and undo it.
 
     Returns
     -------

@@ -119,16 +119,16 @@ class Dashboard(pn.viewable.Viewer):
     @property
     def robustness(self) -> RobustnessView:
         """The robustness-map view (built on first use)."""
-        if "Robustness map" not in self.views:
-            self.views["Robustness map"] = RobustnessView(self.store, self._load_cell)
-        return self.views["Robustness map"]
+        return self._view("Robustness map")
 
     def _view(self, name: str):
-        if name == "Robustness map":
-            return self.robustness
+        """The view of a top-level tab, built on first use."""
         if name not in self.views:
-            self.views[name] = {"Variants": VariantsView, "Export / import": ExportView}.get(
-                name, lambda store: theory.theory_panel())(self.store)
+            build = {"Robustness map": lambda: RobustnessView(self.store, self._load_cell),
+                     "Variants": lambda: VariantsView(self.store),
+                     "Theory": theory.theory_panel,
+                     "Export / import": lambda: ExportView(self.store)}[name]
+            self.views[name] = build()
         return self.views[name]
 
     def _on_main_tab(self, event) -> None:

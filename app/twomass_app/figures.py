@@ -31,7 +31,6 @@ def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **
 
 
 _DASH = {"solid": "", "dashed": "6,4", "dotted": "2,3"}
-
 #: lines of the time figures: (time column, label, COLORS key, dash, width)
 SPEED_LINES = (("omega_ref", "ω_ref", "ref", "dashed", 1), ("omega_M", "ω_M", "M", "solid", 2),
                ("omega_L", "ω_L", "L", "solid", 2), ("pi_omega_L", "PI: ω_L", "pi", "dashed", 1))
@@ -288,7 +287,8 @@ def shown_rows(columns: dict, buckets: int = TIME_BUCKETS) -> np.ndarray:
     columns : dict of str -> 1-D array
         Columns of equal length n (``compute.Results.time[observer]``).
     buckets : int
-        The samples are cut into this many runs of equal length (the last one shorter).
+        The samples are cut into runs of ceil(n / buckets) samples (at most this many runs;
+        the last one shorter).
 
     Returns
     -------
