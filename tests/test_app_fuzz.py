@@ -160,6 +160,10 @@ DISABLED_CASES = ["a value in range", "disabled=false"]
 QUIET_WINDOW = 0.15
 NO_ANSWER_WINDOW = 0.3   # ... and this long while nothing at all has come since the reply
 ERROR_WINDOW = 0.05      # after an ERROR reply (Bokeh refused the message: no Panel timer runs)
+#: ... and this long while ``done()`` does not hold yet (the value in use not back, or the
+#: notice not shown): on a loaded machine (CI builds a Docker image meanwhile) the server's
+#: answer to a refused select value or tab came after more than 0.3 s
+OWED_WINDOW = 5.0
 POLL = 0.02
 
 #: Properties compared before and after a case (the state and what the widgets show of it).
@@ -403,7 +407,8 @@ class Fuzzer(Session):
         It has answered when two round trips in a row bring no patch and either ``done()``
         holds (the answer expected: return at once) or no patch came for ``window`` s since
         the last one (``first_window`` s while none has come at all: Panel handles a change of
-        most widgets on a 50 ms timer, so nothing comes before it). ``until()``, if given, must
+        most widgets on a 50 ms timer, so nothing comes before it; :data:`OWED_WINDOW` s while
+        ``done()`` does not hold). ``until()``, if given, must
         hold as well (e.g. a computation has ended). Once quiet, the client waits at most
         ``POLL`` s for a message between round trips.
         """
@@ -420,8 +425,11 @@ class Fuzzer(Session):
             else:
                 quiet += 1
             if quiet >= 2 and (until is None or until()):
-                if (done is not None and done()) or (
-                        now - last >= (window if answered else first_window)):
+                finished = done is not None and done()
+                quiet_for = window if answered else first_window
+                if done is not None and not finished:   # an answer is owed: a loaded server
+                    quiet_for = max(quiet_for, OWED_WINDOW)   # may send it late
+                if finished or now - last >= quiet_for:
                     return
             if now > deadline:
                 raise TimeoutError(f"the server did not settle within {timeout:g} s")

@@ -5,12 +5,14 @@ so the order of events is the test's, not the scheduler's; worker threads are re
 """
 from __future__ import annotations
 
+import os
+import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from twomass_app.jobs import Busy, Latest, MapJob, MapQueue
+from twomass_app.jobs import MAP_NICE, UPDATE_NICE, Busy, Latest, MapJob, MapQueue
 
 
 class Loop:
@@ -176,3 +178,32 @@ def test_map_error_reaches_the_page():
         loop.run(0.05)
     loop.run(0.05)
     assert log == [(None, "no design")]
+
+
+def _nice():
+    """The calling thread's nice value (Linux: each thread has its own)."""
+    return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
+def test_page_updates_run_below_the_event_loops_priority():
+    # The event loop (this thread) answers every page of the process; a heavy update of one
+    # page must yield the CPU to it: its thread runs UPDATE_NICE steps nicer (at most 19).
+    loop, seen = Loop(), []
+    Latest(loop, loop).submit(_nice, lambda r, e: seen.append(r))
+    loop.run()
+    assert seen == [min(19, _nice() + UPDATE_NICE)]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
+def test_maps_run_below_page_updates():
+    # A map (seconds to minutes of work) yields the CPU to every page, and to their updates.
+    loop, log = Loop(), []
+    queue = MapQueue(running=1, waiting=0, executor=ThreadPoolExecutor(1))
+    queue.submit(MapJob(loop, lambda *, progress: _nice(), lambda n: None, lambda f: None,
+                        lambda r, e: log.append(r), loop=loop))
+    while queue.counts != (0, 0):
+        loop.run(0.05)
+    loop.run(0.05)
+    assert log == [min(19, _nice() + MAP_NICE)]
+    assert MAP_NICE > UPDATE_NICE > 0

@@ -14,11 +14,16 @@ other page until it ends. So in a server session:
   current chunk.
 
 The kernels release the GIL (numba ``nogil``) and the parallel batches started here use one
-core fewer than the machine has, so the event loop keeps answering while they run. Without a document (tests, scripts, a notebook) everything runs at once, in the caller.
+core fewer than the machine has, so the event loop keeps answering while they run. Their threads
+also run at a lower CPU priority than the event loops (:data:`UPDATE_NICE`, :data:`MAP_NICE`):
+on a server whose cores are all busy (two processes, each computing a map), the scheduler still
+gives the loops the CPU whenever a page needs it, and the maps take what is left. Without a
+document (tests, scripts, a notebook) everything runs at once, in the caller.
 """
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
@@ -32,17 +37,44 @@ MAX_RUNNING_MAPS = 1
 #: Maps that may wait for their turn per process; beyond that a click is refused.
 MAX_WAITING_MAPS = 6
 
+#: Nice steps of the update threads below the process (a heavy update of one page yields the
+#: CPU to the event loop, which serves every page: CFS weights 1024 vs 110, the loop gets ~90 %).
+UPDATE_NICE = 10
+#: Nice steps of the map threads below the process (19 is the lowest priority: a map takes
+#: only the CPU that no page and no update wants).
+MAP_NICE = 19
+
 _UPDATES = ThreadPoolExecutor(UPDATE_THREADS, thread_name_prefix="twomass-update")
 _MAP_THREADS = ThreadPoolExecutor(MAX_RUNNING_MAPS, thread_name_prefix="twomass-map")
 
 
-def _leave_a_core(work):
-    """``work`` run with one numba thread fewer than the cores (at least one): the parallel
-    batches of a page (Variants, maps) then leave a core to the event loop, which answers every
-    other page meanwhile. ``numba.set_num_threads`` is per calling thread."""
+def _lower_priority(steps: int) -> None:
+    """Make the calling thread ``steps`` nicer than the process (at most 19; once per thread).
+
+    Linux schedules threads, and ``setpriority(PRIO_PROCESS, tid)`` sets one thread's nice
+    value; lowering one's own priority needs no privilege. Elsewhere this does nothing.
+    """
+    if not hasattr(os, "setpriority") or not hasattr(threading, "get_native_id"):
+        return
+    try:
+        tid = threading.get_native_id()
+        target = min(19, os.getpriority(os.PRIO_PROCESS, os.getpid()) + steps)
+        if os.getpriority(os.PRIO_PROCESS, tid) < target:
+            os.setpriority(os.PRIO_PROCESS, tid, target)
+    except OSError as exc:     # e.g. a sandbox that forbids it: the work still runs
+        log.info("could not lower a worker thread's priority (%s)", exc)
+
+
+def _background(work, nice: int):
+    """``work`` run ``nice`` steps below the event loop's priority, with one numba thread fewer
+    than the cores (at least one): the parallel batches of a page (Variants, maps) then leave a
+    core to the event loop, which answers every other page meanwhile.
+    ``numba.set_num_threads`` is per calling thread, as the nice value is (on Linux); with one
+    numba thread the batch runs on the calling thread itself (OpenMP's master thread)."""
     def run(*args, **kwargs):
         import numba
 
+        _lower_priority(nice)
         numba.set_num_threads(max(1, numba.config.NUMBA_NUM_THREADS - 1))
         return work(*args, **kwargs)
     return run
@@ -130,7 +162,7 @@ class Latest:
 
     def _start(self, work, done) -> None:
         self._busy = True
-        future = _UPDATES.submit(_leave_a_core(work))
+        future = _UPDATES.submit(_background(work, UPDATE_NICE))
         future.add_done_callback(lambda f: _on_loop(self.loop, self.doc, self._finish, f, done))
 
     def _finish(self, future, done) -> None:
@@ -274,7 +306,7 @@ class MapQueue:
 
     def _start(self, job: MapJob) -> None:
         job.tell(job._place, 0)
-        self._executor.submit(_leave_a_core(self._run), job)
+        self._executor.submit(_background(self._run, MAP_NICE), job)
 
     def _run(self, job: MapJob) -> None:
         try:
