@@ -3,14 +3,16 @@ import logging
 
 import panel as pn
 from bokeh.models import CustomJS
+from tornado.ioloop import IOLoop
 
 from twomass_app.compat import PAINT_SHIMS_JS, quiet_refused_client_values
 from twomass_app.dashboard import Dashboard, release_memory
-from twomass_app.startup import log_threading_layer
+from twomass_app.startup import freeze_startup_heap, log_threading_layer
 
 pn.extension(notifications=False)
 logging.getLogger("twomass.app").setLevel(logging.INFO)
 log_threading_layer()             # once per process: "numba threading layer: omp"
+freeze_startup_heap(IOLoop.current())   # once per process: the start leaves the collector
 quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback
 
 dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing

@@ -151,8 +151,10 @@ def _sources(page, url):
     return OLD_SOURCES if old else APP_SOURCES
 
 
-#: Every view of the page built (BokehJS's root views have finished their first render).
+#: Every view of the page built (the server's last step of the page is in: no model named
+#: page_building; BokehJS's root views have finished their first render).
 _FINISHED = """() => { if (!(window.Bokeh && Bokeh.documents.length > 0)) return false;
+    if (Bokeh.documents[0].get_model_by_name('page_building')) return false;  // still building
     const views = Object.values(Bokeh.index);
     return views.length > 0 && views.every(v => v.has_finished()); }"""
 _HAS_DATA = "(names) => { " + _FIND + """

@@ -4,7 +4,8 @@ Each :class:`Session` does what a browser tab does on the wire, and nothing more
 
 1. ``GET /app`` (the page: the server creates the session; a proxy may set a route cookie),
 2. opens the websocket with the page's session token (and the cookie),
-3. ``PULL-DOC-REQ`` -> ``PULL-DOC-REPLY`` (the whole document, kept as JSON only),
+3. ``PULL-DOC-REQ`` -> ``PULL-DOC-REPLY`` (the document, kept as JSON only), and the
+   ``PATCH-DOC`` messages that complete it if the page was pulled while still being built,
 4. sends the ``document_ready`` event (Panel then runs its onload callbacks),
 5. changes a slider's ``value`` (``PATCH-DOC``) and waits for the server's ``PATCH-DOC``
    that carries new data for a named ColumnDataSource.
@@ -27,6 +28,9 @@ from tornado.httpclient import AsyncHTTPClient, HTTPRequest
 from tornado.websocket import websocket_connect
 
 _TOKEN = re.compile(r'"token":\s*"([^"]+)"')
+#: The names of the app's page mark while the page is built and once it is complete
+#: (twomass_app.dashboard.BUILDING, BUILT)
+BUILDING, BUILT = '"page_building"', '"page_built"'
 _ids = itertools.count(1)
 
 
@@ -92,11 +96,22 @@ class Session:
         await self._expect("ACK", timeout)
         await self._send("PULL-DOC-REQ", {})
         _, content = await self._expect("PULL-DOC-REPLY", timeout)
-        doc = json.loads(content)["doc"]
-        self.doc = doc        # the pulled document as JSON (find models in it: find_models)
-        src = _find(doc, lambda m: m.get("name") == "ColumnDataSource"
+        # the pulled document and the patches that completed it, as JSON (find models in it:
+        # find_models); the app builds its page in steps, so a client as quick as this one
+        # may pull it before the plots and the controls are in it
+        self.doc = [json.loads(content)["doc"]]
+        built = BUILT in content or BUILDING not in content   # (an app built at once)
+        deadline = time.perf_counter() + timeout
+        while not built:
+            try:
+                _, content = await self._expect("PATCH-DOC", deadline - time.perf_counter())
+            except (TimeoutError, asyncio.TimeoutError):
+                raise ProtocolError("the page was not built in time") from None
+            self.doc.append(json.loads(content))
+            built = BUILT in content
+        src = _find(self.doc, lambda m: m.get("name") == "ColumnDataSource"
                     and m.get("attributes", {}).get("name") == self.source_name, [])
-        sliders = _find(doc, lambda m: m.get("name") == "Slider" and str(
+        sliders = _find(self.doc, lambda m: m.get("name") == "Slider" and str(
             m.get("attributes", {}).get("title", "")).startswith(self.slider_title), [])
         if not src or not sliders:
             raise ProtocolError(f"document lacks {self.source_name!r} or the slider")
@@ -123,7 +138,7 @@ class Session:
     def has_data(self) -> bool:
         """The pulled document's source (``time_fast``) holds data (not an empty placeholder)."""
         src = _find(self.doc, lambda m: m.get("id") == self.source_id and "attributes" in m, [])
-        return bool(src) and _has_rows(src[0]["attributes"].get("data"))
+        return any(_has_rows(m["attributes"].get("data")) for m in src)
 
     async def wait_data(self, timeout: float = 60.0, fail: str | None = None) -> None:
         """Return once the source's data is there: in the pulled document, or else the first

@@ -29,6 +29,9 @@ _HAS_DATA = """(name) => {
   const src = Bokeh.documents[0].get_model_by_name(name);
   return !!(src && src.data && src.data.t && src.data.t.length > 0);
 }"""
+#: The server has built the whole page (it builds it in steps: twomass_app.dashboard.BUILT).
+_BUILT = """() => window.Bokeh && Bokeh.documents.length > 0
+  && !!Bokeh.documents[0].get_model_by_name('page_built')"""
 _FULL_URL = """(keys) => {
   const q = new URLSearchParams(window.location.search);
   return keys.every(k => q.has(k));
@@ -75,6 +78,7 @@ class Page:
         self.wait_loaded(keys)
 
     def wait_loaded(self, keys=None):
+        self.page.wait_for_function(_BUILT, timeout=TIMEOUT_MS)
         self.page.wait_for_function(_HAS_DATA, arg="time_fast", timeout=TIMEOUT_MS)
         self.page.wait_for_function(_HAS_DATA, arg="time_slow", timeout=TIMEOUT_MS)
         if keys is not None:

@@ -11,8 +11,9 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
+from bokeh.document import Document
 
-from twomass_app.jobs import MAP_NICE, UPDATE_NICE, Busy, Latest, MapJob, MapQueue
+from twomass_app.jobs import MAP_NICE, UPDATE_NICE, Busy, Latest, MapJob, MapQueue, in_turns
 
 
 class Loop:
@@ -207,3 +208,54 @@ def test_maps_run_below_page_updates():
     loop.run(0.05)
     assert log == [min(19, _nice() + MAP_NICE)]
     assert MAP_NICE > UPDATE_NICE > 0
+
+
+class _SessionDoc(Document):
+    """A document that says it belongs to a server session; its next-tick callbacks wait in
+    :attr:`calls` (the loop's turns are the test's)."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls, self.closed = [], False
+
+    @property
+    def session_context(self):
+        return object()
+
+    def add_next_tick_callback(self, callback):
+        if self.closed:
+            raise RuntimeError("document destroyed")
+        self.calls.append(callback)
+
+
+def test_in_turns_runs_one_step_per_turn_of_the_loop_in_order():
+    doc, ran = _SessionDoc(), []
+    in_turns(doc, [lambda k=k: ran.append(k) for k in range(3)])
+    assert ran == []                      # nothing before the loop's next turn
+    for k in range(3):
+        fn = doc.calls.pop(0)
+        assert not doc.calls              # the next step is scheduled only after this one
+        fn()
+        assert ran == list(range(k + 1))
+    assert not doc.calls
+
+
+def test_in_turns_without_a_session_runs_every_step_at_once():
+    ran = []
+    in_turns(None, [lambda k=k: ran.append(k) for k in range(3)])
+    assert ran == [0, 1, 2]
+
+
+def test_in_turns_goes_on_after_a_failing_step_and_stops_when_the_page_closes():
+    doc, ran = _SessionDoc(), []
+
+    def fail():
+        raise RuntimeError("a defect")
+
+    in_turns(doc, [fail, lambda: ran.append(1), lambda: ran.append(2)])
+    with pytest.raises(RuntimeError):
+        doc.calls.pop(0)()
+    step = doc.calls.pop(0)               # the next step still comes ...
+    doc.closed = True                     # ... the page closes meanwhile: it runs, and the
+    step()                                # last one is dropped (the document refuses it)
+    assert ran == [1] and doc.calls == []

@@ -391,6 +391,7 @@ def page(app_server, browser):
 def _open(page, query=""):
     page.goto(f"{page.base}/app{query}")
     page.wait_for_function("""() => window.Bokeh && Bokeh.documents.length > 0
+        && !!Bokeh.documents[0].get_model_by_name('page_built')
         && new URLSearchParams(location.search).has('view')""", timeout=TIMEOUT_S * 1000)
 
 

@@ -3,6 +3,9 @@ joins the page when it is opened, and ended sessions do not stall the event loop
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+import textwrap
 
 import pytest
 
@@ -104,25 +107,127 @@ def test_nothing_in_the_page_is_a_panel_link(dash):
     assert objects and linked == []
 
 
-def test_sessions_ending_together_share_one_garbage_collection(monkeypatch):
-    # a full collection holds the event loop for a few hundred ms with pages alive: a class
-    # ending its sessions together must not pay it once per session
+def test_full_collections_come_at_most_once_per_interval_and_only_when_needed(monkeypatch):
+    # a full collection holds the event loop 0.1-0.3 s with a class's pages open: the process
+    # runs one per FULL_EVERY_S at most (anyone's counts), and none while nothing was promoted
     import gc
 
-    from twomass_app import dashboard
+    from twomass_app import startup
 
-    runs, timers = [], []
+    now, runs, timers = [100.0], [], []
 
     class Loop:
         def call_later(self, delay, fn):
             timers.append((delay, fn))
 
-    monkeypatch.setattr(gc, "collect", lambda: runs.append(1))
-    release = dashboard._Release()
-    for _ in range(25):                      # 25 sessions end in one sweep
-        release.request(Loop())
-    assert len(timers) == 1 and timers[0][0] == dashboard.RELEASE_DELAY_S and runs == []
-    timers[0][1]()
-    assert runs == [1] and not release.pending
-    release.request(Loop())                  # a later session: a collection of its own
-    assert len(timers) == 2
+        def add_callback(self, fn):
+            timers.append((0.0, fn))
+
+    monkeypatch.setattr(gc, "collect", lambda: runs.append(now[0]))
+    counts = [(0, 0, 3)]                          # middle collections since the last full one
+    monkeypatch.setattr(gc, "get_count", lambda: counts[0])
+    c = startup.Collector(clock=lambda: now[0])
+    monkeypatch.setattr(gc, "callbacks", [])
+    c.start(Loop())
+    c.start(Loop())                               # once per process
+    assert [d for d, _ in timers] == [startup.FULL_EVERY_S] and gc.callbacks == [c.observe]
+    now[0] += startup.FULL_EVERY_S
+    timers.pop()[1]()                             # first tick: nothing ran yet -> collect
+    assert runs == [now[0]] and timers[-1][0] == startup.FULL_EVERY_S
+    c.observe("stop", {"generation": 2})          # (what gc.collect reports)
+    now[0] += 10.0
+    c.observe("stop", {"generation": 2})          # Panel's collection after sessions ended
+    now[0] += 25.0                                # 35 s since ours, 25 s since Panel's
+    timers.pop()[1]()
+    assert len(runs) == 1                         # too soon after Panel's
+    now[0] += 10.0
+    counts[0] = (0, 0, 0)                         # nothing promoted since: no need
+    timers.pop()[1]()
+    assert len(runs) == 1
+    counts[0] = (0, 0, 1)
+    now[0] += 1.0
+    timers.pop()[1]()
+    assert len(runs) == 2
+
+
+def test_ended_sessions_hand_their_heap_back_after_the_collection_that_frees_it(monkeypatch):
+    from twomass_app import startup
+
+    trims, calls = [], []
+
+    class Loop:
+        def call_later(self, delay, fn):
+            pass
+
+        def add_callback(self, fn):
+            calls.append(fn)
+
+    monkeypatch.setattr(startup, "_trim", lambda: trims.append(1))
+    monkeypatch.setattr(startup.gc, "callbacks", [])
+    c = startup.Collector()
+    c.start(Loop())
+    c.observe("stop", {"generation": 2})          # no session ended: nothing to hand back
+    c.observe("stop", {"generation": 1})
+    assert calls == []
+    for _ in range(25):                           # a class closes its pages
+        c.sessions_ended()
+    c.observe("start", {"generation": 2})
+    assert calls == []
+    c.observe("stop", {"generation": 2})          # the collection that freed them
+    assert len(calls) == 1
+    calls[0]()
+    assert trims == [1]
+    c.observe("stop", {"generation": 2})          # later collections: nothing more
+    assert len(calls) == 1
+
+
+def test_the_start_is_frozen_once_and_full_collections_are_left_to_the_collector():
+    # run in a fresh interpreter: the freeze cannot be undone for the objects it froze
+    code = textwrap.dedent("""
+        import gc
+        from twomass_app import startup
+        before = gc.get_threshold()
+        n = startup.freeze_startup_heap()
+        assert n > 100_000, n                     # numba, SciPy, Bokeh, Panel ... of the start
+        assert gc.get_freeze_count() > 0.9 * n    # (frozen objects can still be freed)
+        assert startup.freeze_startup_heap() == 0 # once per process
+        assert gc.get_threshold() == startup.GC_THRESHOLDS != before
+        import sys
+        assert "control" in sys.modules           # the late imports are frozen with the start
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_a_page_is_built_in_steps_and_marks_itself_built(monkeypatch):
+    # in a server session the page's frame goes out first and the rest follows a step per
+    # turn of the event loop (other pages are answered between); the mark says when it is all
+    # there. Here the steps are collected and run by hand, as the loop would.
+    import panel as pn
+    from bokeh.document import Document
+
+    from twomass_app import dashboard
+
+    steps = []
+    monkeypatch.setattr(dashboard, "in_turns", lambda doc, s: steps.extend(s))
+    d = dashboard.Dashboard()
+    doc = Document()
+    doc.add_root(pn.Column(d).get_root(doc))
+    names = lambda: {m.name for m in doc.models if m.name}      # noqa: E731
+    sliders = lambda: [m for m in doc.models if type(m).__name__ == "Slider"]  # noqa: E731
+    assert dashboard.BUILDING in names() and dashboard.BUILT not in names()
+    assert "time_fast" not in names() and sliders() == []     # the frame only
+    assert len(steps) >= 4
+    for step in steps:
+        with pn.io.hold(doc):
+            step()
+    assert dashboard.BUILT in names() and dashboard.BUILDING not in names()
+    assert {"time_fast", "time_slow", "url_state", "upload_refused"} <= names()
+    assert len(sliders()) == 14                   # every slider of the controls
+    # the data came with the figures: the default scenario's time responses (an independent
+    # simulation of it)
+    for o in ("fast", "slow"):
+        sim = tm.simulate(d.state.scenario(o))
+        assert_shown(doc.get_model_by_name(f"time_{o}").data, columns_of(sim))

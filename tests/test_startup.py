@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import logging
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -94,5 +95,5 @@ def test_workqueue_is_logged_with_a_warning_in_a_real_process():
 
 def test_the_app_logs_it_at_start():
     main = (APP / "main.py").read_text()
-    assert "from twomass_app.startup import log_threading_layer" in main
+    assert re.search(r"^from twomass_app\.startup import .*\blog_threading_layer\b", main, re.M)
     assert "\nlog_threading_layer()" in main

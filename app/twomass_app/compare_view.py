@@ -49,6 +49,8 @@ class GainsView(pn.viewable.Viewer):
 class ObserverColumn(pn.viewable.Viewer):
     """One observer's gains table and tabs of figures.
 
+    The figures join the page with :meth:`show_time` (the page is built in steps).
+
     Parameters
     ----------
     store : Store
@@ -67,7 +69,7 @@ class ObserverColumn(pn.viewable.Viewer):
                                            zip(SUB_TABS, GROUPS)], sizing_mode="stretch_width"),
                                  store, f"Tabs of the {observer} observer")
         self._pending = set(GROUPS)         # groups whose data is not sent yet
-        self.build("time")
+        self.ready = False                  # the time responses are not in the page yet
         self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
                                 visible=self.shown)
 
@@ -75,6 +77,13 @@ class ObserverColumn(pn.viewable.Viewer):
     def shown(self) -> bool:
         """The column is on screen (the view switch: both, fast or slow)."""
         return self.store.state.view in ("both", self.observer)
+
+    def show_time(self) -> None:
+        """Put the time responses into the page, with their data (a step of the page's build:
+        :func:`~.jobs.in_turns`); until then the column keeps its data back."""
+        self.ready = True
+        self.build("time")
+        self.push()
 
     def build(self, group: str) -> None:
         """Put a group's figures into its tab (built on first show: a small first document)."""
@@ -90,7 +99,7 @@ class ObserverColumn(pn.viewable.Viewer):
     def push(self) -> None:
         """Send the groups on screen whose data is not sent yet (the time responses always)."""
         res = self.store.results
-        if res is None:
+        if res is None or not self.ready:
             return
         shown = {"time"} | ({GROUPS[self.tabs.active]} if self.shown else set())
         groups = self._pending & shown

@@ -393,16 +393,27 @@ class ControlsView(pn.viewable.Viewer):
                     if w is not None] if isinstance(c, _Composite) else [c]
         return out
 
-    def __panel__(self):
+    #: The sections of the panel, top to bottom, in two groups (a page adds one group per
+    #: turn of the server's event loop: :meth:`.dashboard.Dashboard.build_steps`).
+    SECTIONS = (("Plant and model error", "Nonlinearities", "Test signals"),
+                ("Observers", "Design variants"))
+
+    def section(self, *titles) -> list:
+        """The headings and controls of these sections, in order."""
         c = self.items
-        return pn.Column(
-            "### Plant and model error", c["inertia_ratio"], c["err_JL"], c["err_JM"],
-            c["err_Ks"], pn.Row(c["J_total"], c["K_s"]),
-            "### Nonlinearities", c["backlash"], c["torque_limit"],
-            "### Test signals", c["ref_step"], c["disturbance_step"], c["disturbance_time"],
-            c["t_end"],
-            "### Observers", c["fast_cutoff_ratio"], c["slow_r"], c["anti_windup"],
-            c["sample_time"],
-            "### Design variants", pn.Row(c["gamma1"], c["gamma2"], c["gamma3"]),
-            c["fast_H"], c["reference_path"],
-            width=320)
+        parts = {
+            "Plant and model error": [c["inertia_ratio"], c["err_JL"], c["err_JM"], c["err_Ks"],
+                                      pn.Row(c["J_total"], c["K_s"])],
+            "Nonlinearities": [c["backlash"], c["torque_limit"]],
+            "Test signals": [c["ref_step"], c["disturbance_step"], c["disturbance_time"],
+                             c["t_end"]],
+            "Observers": [c["fast_cutoff_ratio"], c["slow_r"], c["anti_windup"],
+                          c["sample_time"]],
+            "Design variants": [pn.Row(c["gamma1"], c["gamma2"], c["gamma3"]), c["fast_H"],
+                                c["reference_path"]],
+        }
+        return [x for t in titles for x in [pn.pane.Markdown(f"### {t}"), *parts[t]]]
+
+    def __panel__(self):
+        return pn.Column(*self.section(*(t for group in self.SECTIONS for t in group)),
+                         width=320)

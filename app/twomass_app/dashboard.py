@@ -3,7 +3,9 @@
 :class:`~.store.Store` holds the page's :class:`~.state.DashboardState` and what is computed
 from it; every view takes the store and follows it (Panel's store-and-views pattern:
 ``tutorials/intermediate/structure_data_store.md``). :class:`Dashboard` only lays them out, and
-builds a top-level tab when it is first opened (a small first document).
+builds the page in steps (:func:`.jobs.in_turns`: the frame first, then each observer's time
+responses and the controls, each in its own turn of the server's event loop, so other pages
+are answered in between) and a top-level tab when it is first opened.
 
 =================  ======================================================================
 view               module
@@ -21,59 +23,28 @@ Export / import    :class:`.views.ExportView`
 from __future__ import annotations
 
 import panel as pn
+from bokeh.models import Spacer
 
 from . import theory
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
+from .jobs import in_turns
+from .startup import COLLECTOR
 from .robustness_view import RobustnessView
 from .store import Store
 from .views import BusyView, ExportView, NoticeView, PageLink, PresetView, UploadGuard, VariantsView
 
 MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
-
-
-class _Release:
-    """One garbage collection for a burst of ended sessions.
-
-    A full collection of a process serving pages holds its event loop for a few hundred ms
-    (benchmarks/RESULTS.md), and the server ends its unused or expired sessions in sweeps (a
-    class closing its laptops: tens at once). So an ended session asks for a collection on the
-    loop's next turn (:data:`RELEASE_DELAY_S` later), and the sessions of the same sweep share
-    it. (Later than that, the collection lands on another page's work at random: a 2 s delay
-    made a new visitor's page wait behind it in test_app_server_safety.)
-    """
-
-    def __init__(self):
-        self.pending = False
-
-    def request(self, loop) -> None:
-        if not self.pending:
-            self.pending = True
-            loop.call_later(RELEASE_DELAY_S, self.run)
-
-    def run(self) -> None:
-        import ctypes
-        import gc
-
-        self.pending = False
-        gc.collect()
-        try:
-            ctypes.CDLL("libc.so.6").malloc_trim(0)   # hand freed heap back to the OS (glibc)
-        except (OSError, AttributeError):  # not glibc
-            pass
-
-
-#: Seconds from a session's end to the collection it asked for (the loop's next turn).
-RELEASE_DELAY_S = 0.0
-_RELEASE = _Release()
+#: Name of the page's hidden mark model while the page is built, and once it is complete
+#: (tests and benchmarks wait for it: ``Bokeh.documents[0].get_model_by_name("page_built")``).
+BUILDING, BUILT = "page_building", "page_built"
 
 
 def release_memory(session_context) -> None:
-    """After a session ends (``pn.state.on_session_destroyed``): collect garbage and hand freed
-    heap back to the OS, once for all the sessions that the server ends in one sweep."""
-    from tornado.ioloop import IOLoop
-
-    _RELEASE.request(IOLoop.current())
+    """After a session ends (``pn.state.on_session_destroyed``): the heap its page frees is
+    handed back to the OS after the collection that frees it (Panel's, a few seconds after a
+    burst of ended sessions: :class:`.startup.Collector`)."""
+    COLLECTOR.sessions_ended()
 
 
 class Dashboard(pn.viewable.Viewer):
@@ -100,8 +71,12 @@ class Dashboard(pn.viewable.Viewer):
         self.busy = BusyView(self.store)
         self.compare = CompareView(self.store)
         self.upload = UploadGuard(self.store, doc)
-        # the page-level sources travel in the document as a figure's tags
-        self.compare.figs["fast"].speed.tags = [self.link.source, self.upload.report]
+        # the page-level sources travel in the document as a hidden model's tags
+        # (named "page_building" until the last step of the build renames it "page_built")
+        self.mark = Spacer(width=0, height=0, visible=False, name=BUILDING,
+                           tags=[self.link.source, self.upload.report])
+        self.carrier = pn.pane.Bokeh(self.mark, margin=0, visible=False)
+        self.controls_boxes = [pn.Column(margin=0) for _ in ControlsView.SECTIONS]
         self.views = {"Compare": self.compare}
         self.boxes = {name: pn.Column(sizing_mode="stretch_width") for name in MAIN_TABS[1:]}
         self.main_tabs = guarded_tabs(pn.Tabs(
@@ -110,6 +85,21 @@ class Dashboard(pn.viewable.Viewer):
         self.main_tabs.param.watch(self._on_main_tab, "active")
         if doc is not None:
             pn.state.on_session_destroyed(lambda session_context: self.close())
+        # the rest of the page, a step per turn of the event loop (at once without a session)
+        in_turns(doc, self.build_steps())
+
+    def build_steps(self) -> list:
+        """The steps that fill the page after its frame: each observer's time responses, then
+        the controls, a section group at a time (each ~30-50 ms of Bokeh models)."""
+        steps = [c.show_time for c in self.compare.columns.values()]
+        for box, names in zip(self.controls_boxes, ControlsView.SECTIONS):
+            steps.append(lambda box=box, names=names: setattr(
+                box, "objects", self.controls.section(*names)))
+        steps.append(self._built)
+        return steps
+
+    def _built(self) -> None:
+        self.mark.name = BUILT
 
     @property
     def state(self):
@@ -165,6 +155,7 @@ class Dashboard(pn.viewable.Viewer):
         header = pn.Row(pn.pane.Markdown("## twomass — fast vs slow disturbance observer",
                                          margin=(0, 10)),
                         self.controls.items["view"], self.preset, self.link, self.busy,
-                        sizing_mode="stretch_width")
-        body = pn.Row(self.controls, self.main_tabs, sizing_mode="stretch_width")
+                        self.carrier, sizing_mode="stretch_width")
+        body = pn.Row(pn.Column(*self.controls_boxes, width=320), self.main_tabs,
+                      sizing_mode="stretch_width")
         return pn.Column(header, self.notice, body, sizing_mode="stretch_width")

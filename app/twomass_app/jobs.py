@@ -3,6 +3,7 @@
 One Tornado event loop serves every page of a process: a computation run on it stops every
 other page until it ends. So in a server session:
 
+- :func:`in_turns` builds a page in steps, one per turn of the loop.
 - :class:`Latest` runs a page's updates (the Compare data, the Variants batch) on a small
   shared thread pool, one at a time per page; a request made while one runs waits, and a newer
   request replaces it (only the newest state is computed). The result is handed back to the
@@ -175,6 +176,51 @@ class Latest:
             return
         error = future.exception()
         done(None if error else future.result(), error)
+
+
+def in_turns(doc, steps) -> None:
+    """Run ``steps`` one per turn of the page's event loop, in order (at once without a session).
+
+    Building a page holds its process's event loop (Bokeh model construction: ~0.25 s for the
+    dashboard's first document), and every other page of the process waits meanwhile. In
+    turns, a change another page sends is handled between two steps; the page's address
+    (``GET``) is answered before the first step, so the browser loads its scripts while the
+    server builds.
+
+    Parameters
+    ----------
+    doc : bokeh.document.Document or None
+        The page. Without a server session the steps run here, at once.
+    steps : iterable of callable
+        Each ``step()`` runs in its own callback of the document (its lock held, its changes
+        sent in one message). A page that closes before its turn drops the rest.
+    """
+    steps = list(steps)
+    if doc is None or doc.session_context is None:
+        for step in steps:
+            step()
+        return
+
+    def turn():
+        import panel as pn
+
+        step = steps.pop(0)
+        try:
+            with pn.io.hold(doc):
+                step()
+        finally:
+            if steps:
+                _next_turn()
+
+    def _next_turn():
+        try:
+            doc.add_next_tick_callback(turn)
+        except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
+            log.info("page closed before it was built (%s)", type(exc).__name__)
+            steps.clear()
+
+    if steps:
+        _next_turn()
 
 
 class Busy(RuntimeError):

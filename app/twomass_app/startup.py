@@ -1,4 +1,20 @@
-"""Once per server process, at start: which numba threading layer runs the parallel batches.
+"""Once per server process, at start: the garbage collector, and the numba threading layer.
+
+**Garbage collection.** A full collection traverses every container object of the process
+and holds its event loop meanwhile. What the process imported at start (numba, SciPy, Bokeh,
+Panel, ... ~310,000 objects) is most of them, and never garbage: a full collection took
+~0.2 s with one page open and 0.3-0.7 s with fifteen, and a class's updates made one every
+~5 s per process, so one update in twenty waited for one (benchmarks/RESULTS.md).
+:func:`freeze_startup_heap` moves the start's objects out of the collector's sight
+(``gc.freeze``) and lets more allocations pass between young collections
+(:data:`GC_THRESHOLDS`), so short-lived cycles die young. Python's own full collections are
+then off: each page built pushes its ~21,000 objects into the old generation, and Python
+collected it in full every few page builds (23 times a minute with a class opening its pages).
+:data:`COLLECTOR` runs them instead, on the event loop, at most one per :data:`FULL_EVERY_S`
+and only while objects reach the old generation; Panel's own collection after sessions end
+(a closed page is garbage in cycles) counts as one.
+
+**Threading layer.**
 
 numba picks ``tbb``, then ``omp`` (needs libgomp), then ``workqueue``; ``workqueue`` is not
 thread-safe, so :func:`twomass._kernel.run_batch` serializes batches (two sessions computing
@@ -11,8 +27,12 @@ one (2 short scenarios, kernels from numba's cache) and logs the answer on ``two
 """
 from __future__ import annotations
 
+import gc
+import importlib
 import logging
+import math
 import threading
+import time
 
 log = logging.getLogger("twomass.app")
 
@@ -21,6 +41,115 @@ UNSAFE_LAYER = "workqueue"
 
 _lock = threading.Lock()
 _layer: str | None = None          # set by the first call in this process
+
+
+#: ``gc.set_threshold`` after the start is frozen: allocations between two young collections
+#: (Python's default 700), young collections per middle one, and (never: :data:`COLLECTOR`
+#: runs the full ones) middle ones per full one.
+GC_THRESHOLDS = (50_000, 20, 2**31 - 1)
+#: Seconds between two full collections of a process, at least (each holds the event loop
+#: ~0.1-0.3 s with fifteen pages open, the start frozen).
+FULL_EVERY_S = 30.0
+#: Modules a page imports only when it first needs them; imported before the freeze so that
+#: their objects are frozen with the rest of the start.
+LATE_IMPORTS = ("control", "twomass_app.theory", "twomass_app.robustness_view",
+                "twomass_app.exports")
+
+_frozen = False
+
+
+def freeze_startup_heap(loop=None) -> int:
+    """Freeze the process's objects of the start, once per process (later calls do nothing).
+
+    Call before the first page is built (``app/main.py``): what is frozen is never collected.
+    Python's own full collections are off from then on; with ``loop`` (the server's event
+    loop) :data:`COLLECTOR` runs them.
+
+    Returns
+    -------
+    int
+        Objects frozen (0 on later calls).
+    """
+    global _frozen
+    with _lock:
+        if _frozen:
+            return 0
+        for name in LATE_IMPORTS:
+            try:
+                importlib.import_module(name)
+            except ImportError as exc:      # never keep the server from starting
+                log.warning("could not import %s before the freeze: %s", name, exc)
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(*GC_THRESHOLDS)
+        if loop is not None:
+            COLLECTOR.start(loop)
+        _frozen = True
+        n = gc.get_freeze_count()
+        log.info("garbage collector: %d objects of the start frozen; thresholds %s", n,
+                 GC_THRESHOLDS)
+        return n
+
+
+class Collector:
+    """The process's full garbage collections, on its event loop: one per
+    :data:`FULL_EVERY_S` at most, when objects reached the old generation since the last.
+
+    Panel collects in full ~5 s after the last of a burst of sessions ended
+    (``panel.io.document``: a closed page is garbage in cycles); such a collection counts as
+    this one's last, and the freed heap is handed back to the OS after it.
+
+    Parameters
+    ----------
+    clock : callable, optional
+        Seconds (monotonic); for tests.
+    """
+
+    def __init__(self, clock=time.monotonic):
+        self.clock = clock
+        self.last = -math.inf      # when the last full collection (anyone's) ended
+        self.loop = None
+        self.trim_wanted = False
+
+    def start(self, loop) -> None:
+        """Follow every full collection and collect every :data:`FULL_EVERY_S` if needed;
+        once per process."""
+        if self.loop is None:
+            self.loop = loop
+            gc.callbacks.append(self.observe)
+            loop.call_later(FULL_EVERY_S, self.tick)
+
+    def sessions_ended(self) -> None:
+        """Pages closed: hand their heap back to the OS after the collection that frees it."""
+        self.trim_wanted = True
+
+    def observe(self, phase: str, info: dict) -> None:
+        """``gc.callbacks`` entry (on whichever thread collects)."""
+        if phase == "stop" and info.get("generation") == 2:
+            self.last = self.clock()
+            if self.trim_wanted and self.loop is not None:
+                self.trim_wanted = False
+                self.loop.add_callback(_trim)      # (thread-safe)
+
+    def tick(self) -> None:
+        """Collect if none ran for :data:`FULL_EVERY_S` and objects were promoted since."""
+        if self.clock() - self.last >= FULL_EVERY_S and gc.get_count()[2] > 0:
+            gc.collect()
+        if self.loop is not None:
+            self.loop.call_later(FULL_EVERY_S, self.tick)
+
+
+def _trim() -> None:
+    import ctypes
+
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)   # hand freed heap back to the OS (glibc)
+    except (OSError, AttributeError):  # not glibc
+        pass
+
+
+#: The process's collector (:func:`freeze_startup_heap` starts it).
+COLLECTOR = Collector()
 
 
 def log_threading_layer() -> str:
