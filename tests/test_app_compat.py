@@ -323,3 +323,24 @@ def test_quiet_refused_client_values_keeps_other_errors_whole(compat):
     assert r.exc_info is None
     r = record(ValueError("some bug in a callback"))       # not the client's fault: untouched
     assert r.exc_info is not None and r.levelno == logging.ERROR
+
+
+# -- drop_panels_collection ------------------------------------------------------------
+def test_drop_panels_collection_cancels_the_collection_panel_schedules_when_a_page_closes(
+        compat):
+    # Panel's server gives each session document its own destroy (panel.io.application):
+    # destroying it schedules a full collection under PANEL_GC_TASK; the shim cancels it
+    from functools import partial
+
+    from bokeh.document import Document
+    from panel.io.document import _destroy_document   # what Panel installs as doc.destroy
+
+    assert compat.drop_panels_collection() is False   # nothing pending
+    doc = Document()
+    doc.destroy = partial(_destroy_document, doc)
+    doc.destroy(None)
+    try:
+        assert compat.drop_panels_collection() is True   # it was pending, under that name
+        assert compat.drop_panels_collection() is False  # and is gone
+    finally:
+        compat.drop_panels_collection()

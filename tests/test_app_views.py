@@ -29,7 +29,8 @@ def test_a_hidden_tab_joins_the_document_when_it_is_opened(dash):
     doc.add_root(dash.__panel__().get_root(doc))
     models = len(doc.models)
     fast = dash.compare.columns["fast"]
-    assert not fast.figs.built("freq") and not any(b.objects for b in dash.boxes.values())
+    assert not fast.figs.built("freq")
+    assert not any(dash.boxes[name].objects for name in MAIN_TABS[1:])   # only Compare's
     fast.tabs.active = 1                              # opened: its figures and data go
     dash.compare._on_tab(type("Event", (), {"new": 1})())
     assert fast.boxes["freq"].objects and len(doc.models) > models
@@ -134,51 +135,64 @@ def test_full_collections_come_at_most_once_per_interval_and_only_when_needed(mo
     now[0] += startup.FULL_EVERY_S
     timers.pop()[1]()                             # first tick: nothing ran yet -> collect
     assert runs == [now[0]] and timers[-1][0] == startup.FULL_EVERY_S
+    F = startup.FULL_EVERY_S
     c.observe("stop", {"generation": 2})          # (what gc.collect reports)
-    now[0] += 10.0
-    c.observe("stop", {"generation": 2})          # Panel's collection after sessions ended
-    now[0] += 25.0                                # 35 s since ours, 25 s since Panel's
+    now[0] += 0.25 * F
+    c.observe("stop", {"generation": 2})          # someone else's full collection
+    now[0] += 0.8 * F                             # 1.05 F since ours, 0.8 F since the other
     timers.pop()[1]()
-    assert len(runs) == 1                         # too soon after Panel's
-    now[0] += 10.0
+    assert len(runs) == 1                         # too soon after the other
+    now[0] += 0.25 * F
     counts[0] = (0, 0, 0)                         # nothing promoted since: no need
     timers.pop()[1]()
     assert len(runs) == 1
     counts[0] = (0, 0, 1)
-    now[0] += 1.0
+    now[0] += 0.01 * F
     timers.pop()[1]()
     assert len(runs) == 2
 
 
-def test_ended_sessions_hand_their_heap_back_after_the_collection_that_frees_it(monkeypatch):
+def test_ended_sessions_are_collected_together_within_the_interval_and_their_heap_handed_back(
+        monkeypatch):
+    # a class closing its laptops ends tens of sessions: one full collection for all of them,
+    # not sooner than FULL_EVERY_S after the last one, then the heap goes back to the OS
     from twomass_app import startup
 
-    trims, calls = [], []
+    now, trims, calls, timers, runs = [1000.0], [], [], [], []
 
     class Loop:
         def call_later(self, delay, fn):
-            pass
+            timers.append((delay, fn))
 
         def add_callback(self, fn):
             calls.append(fn)
 
     monkeypatch.setattr(startup, "_trim", lambda: trims.append(1))
     monkeypatch.setattr(startup.gc, "callbacks", [])
-    c = startup.Collector()
-    c.start(Loop())
-    c.observe("stop", {"generation": 2})          # no session ended: nothing to hand back
-    c.observe("stop", {"generation": 1})
-    assert calls == []
-    for _ in range(25):                           # a class closes its pages
-        c.sessions_ended()
-    c.observe("start", {"generation": 2})
-    assert calls == []
-    c.observe("stop", {"generation": 2})          # the collection that freed them
-    assert len(calls) == 1
-    calls[0]()
+    c = startup.Collector(clock=lambda: now[0])
+    loop = Loop()
+    c.start(loop)
+    timers.clear()
+    monkeypatch.setattr(startup.gc, "collect", lambda: runs.append(now[0]) or c.observe(
+        "stop", {"generation": 2}))
+    c.observe("stop", {"generation": 2})          # a full collection now, no session ended
+    assert calls == [] and trims == []            # nothing to hand back
+    now[0] += 20.0
+    for _ in range(25):
+        c.sessions_ended(loop)
+    assert len(timers) == 1                       # one collection for all 25
+    delay, due = timers[0]
+    assert delay == pytest.approx(startup.FULL_EVERY_S - 20.0)
+    assert {getattr(f, "__name__", "") for f in calls} == {"drop_panels_collection"}
+    now[0] += delay
+    due()
+    assert runs == [now[0]]
+    trim = [f for f in calls if f is startup._trim or getattr(f, "__name__", "") == "<lambda>"]
+    assert len(calls) == 26 and len(trim) == 1    # 25 cancellations, then one hand-back
+    trim[0]()
     assert trims == [1]
-    c.observe("stop", {"generation": 2})          # later collections: nothing more
-    assert len(calls) == 1
+    c.observe("stop", {"generation": 2})          # later collections: nothing more to give
+    assert len(calls) == 26
 
 
 def test_the_start_is_frozen_once_and_full_collections_are_left_to_the_collector():

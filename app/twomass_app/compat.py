@@ -17,7 +17,10 @@ relies on changes, so that an upgrade shows here and nowhere else.
   Bokeh's own property validation (a string for a slider's value) into one log line (it
   depends on the text of Bokeh's log record);
 - :data:`PAINT_SHIMS_JS` patches BokehJS's ``InlineStyleSheet._update`` so that a rewrite of
-  a ``<style>`` element that changes nothing is skipped.
+  a ``<style>`` element that changes nothing is skipped;
+- :func:`drop_panels_collection` cancels the full garbage collection Panel schedules (under
+  the task name :data:`PANEL_GC_TASK`) a few seconds after a session's document is destroyed:
+  the app's own collector (``startup.Collector``) runs them, at most once per interval.
 """
 from __future__ import annotations
 
@@ -258,3 +261,24 @@ def client_change(widget, **props) -> None:
     (``value``, ``active``).
     """
     widget._process_events(props)
+
+
+#: The ``pn.state.schedule_task`` name of the full garbage collection Panel runs ~5 s after the
+#: last of a burst of destroyed session documents (``panel.io.document._destroy_document``).
+PANEL_GC_TASK = "gc.collect"
+
+
+def drop_panels_collection() -> bool:
+    """Cancel Panel's pending garbage collection after ended sessions, if one is pending.
+
+    Call on the event loop's turn after a session's document was destroyed (Panel schedules
+    the collection in ``Document.destroy``, after the session's ``on_session_destroyed``
+    callbacks). Returns whether one was pending.
+    """
+    import panel as pn
+
+    try:
+        pn.state.cancel_task(PANEL_GC_TASK)
+    except KeyError:
+        return False
+    return True

@@ -41,10 +41,12 @@ BUILDING, BUILT = "page_building", "page_built"
 
 
 def release_memory(session_context) -> None:
-    """After a session ends (``pn.state.on_session_destroyed``): the heap its page frees is
-    handed back to the OS after the collection that frees it (Panel's, a few seconds after a
-    burst of ended sessions: :class:`.startup.Collector`)."""
-    COLLECTOR.sessions_ended()
+    """After a session ends (``pn.state.on_session_destroyed``): its page is collected with
+    the process's next full collection allowed, and the heap it frees is handed back to the OS
+    (:class:`.startup.Collector`)."""
+    from tornado.ioloop import IOLoop
+
+    COLLECTOR.sessions_ended(IOLoop.current())
 
 
 class Dashboard(pn.viewable.Viewer):
@@ -78,10 +80,10 @@ class Dashboard(pn.viewable.Viewer):
         self.carrier = pn.pane.Bokeh(self.mark, margin=0, visible=False)
         self.controls_boxes = [pn.Column(margin=0) for _ in ControlsView.SECTIONS]
         self.views = {"Compare": self.compare}
-        self.boxes = {name: pn.Column(sizing_mode="stretch_width") for name in MAIN_TABS[1:]}
+        self.boxes = {name: pn.Column(sizing_mode="stretch_width") for name in MAIN_TABS}
         self.main_tabs = guarded_tabs(pn.Tabs(
-            ("Compare", self.compare), *[(name, self.boxes[name]) for name in MAIN_TABS[1:]],
-            sizing_mode="stretch_width"), self.store)
+            *[(name, self.boxes[name]) for name in MAIN_TABS], sizing_mode="stretch_width"),
+            self.store)
         self.main_tabs.param.watch(self._on_main_tab, "active")
         if doc is not None:
             pn.state.on_session_destroyed(lambda session_context: self.close())
@@ -89,9 +91,11 @@ class Dashboard(pn.viewable.Viewer):
         in_turns(doc, self.build_steps())
 
     def build_steps(self) -> list:
-        """The steps that fill the page after its frame: each observer's time responses, then
-        the controls, a section group at a time (each ~30-50 ms of Bokeh models)."""
-        steps = [c.show_time for c in self.compare.columns.values()]
+        """The steps that fill the page after its frame: the Compare tab's tables and tabs,
+        each observer's time responses, then the controls, a section group at a time (each
+        ~30-50 ms of Bokeh models)."""
+        steps = [lambda: self._fill("Compare")]
+        steps += [c.show_time for c in self.compare.columns.values()]
         for box, names in zip(self.controls_boxes, ControlsView.SECTIONS):
             steps.append(lambda box=box, names=names: setattr(
                 box, "objects", self.controls.section(*names)))

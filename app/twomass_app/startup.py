@@ -10,9 +10,9 @@ Panel, ... ~310,000 objects) is most of them, and never garbage: a full collecti
 (:data:`GC_THRESHOLDS`), so short-lived cycles die young. Python's own full collections are
 then off: each page built pushes its ~21,000 objects into the old generation, and Python
 collected it in full every few page builds (23 times a minute with a class opening its pages).
-:data:`COLLECTOR` runs them instead, on the event loop, at most one per :data:`FULL_EVERY_S`
-and only while objects reach the old generation; Panel's own collection after sessions end
-(a closed page is garbage in cycles) counts as one.
+:data:`COLLECTOR` runs them instead, on the event loop, at most one per :data:`FULL_EVERY_S`:
+when sessions have ended (a closed page is garbage in cycles; Panel's own collection after
+them is cancelled) or objects reached the old generation.
 
 **Threading layer.**
 
@@ -49,7 +49,7 @@ _layer: str | None = None          # set by the first call in this process
 GC_THRESHOLDS = (50_000, 20, 2**31 - 1)
 #: Seconds between two full collections of a process, at least (each holds the event loop
 #: ~0.1-0.3 s with fifteen pages open, the start frozen).
-FULL_EVERY_S = 30.0
+FULL_EVERY_S = 120.0
 #: Modules a page imports only when it first needs them; imported before the freeze so that
 #: their objects are frozen with the rest of the start.
 LATE_IMPORTS = ("control", "twomass_app.theory", "twomass_app.robustness_view",
@@ -95,9 +95,10 @@ class Collector:
     """The process's full garbage collections, on its event loop: one per
     :data:`FULL_EVERY_S` at most, when objects reached the old generation since the last.
 
-    Panel collects in full ~5 s after the last of a burst of sessions ended
-    (``panel.io.document``: a closed page is garbage in cycles); such a collection counts as
-    this one's last, and the freed heap is handed back to the OS after it.
+    Pages of ended sessions are garbage in cycles: they are collected with the next full
+    collection due, and the freed heap is handed back to the OS after it. (Panel would collect
+    in full ~5 s after every burst of ended sessions: :func:`.compat.drop_panels_collection`
+    cancels that; any full collection counts as this one's last.)
 
     Parameters
     ----------
@@ -110,6 +111,7 @@ class Collector:
         self.last = -math.inf      # when the last full collection (anyone's) ended
         self.loop = None
         self.trim_wanted = False
+        self.pending = False       # a collection is due (ended sessions)
 
     def start(self, loop) -> None:
         """Follow every full collection and collect every :data:`FULL_EVERY_S` if needed;
@@ -119,9 +121,20 @@ class Collector:
             gc.callbacks.append(self.observe)
             loop.call_later(FULL_EVERY_S, self.tick)
 
-    def sessions_ended(self) -> None:
-        """Pages closed: hand their heap back to the OS after the collection that frees it."""
+    def sessions_ended(self, loop) -> None:
+        """Pages closed: collect them with the next full collection allowed (sessions that end
+        before it share it), and hand their heap back to the OS after it."""
+        from .compat import drop_panels_collection
+
         self.trim_wanted = True
+        loop.add_callback(drop_panels_collection)   # after Panel scheduled it (next turn)
+        if not self.pending:
+            self.pending = True
+            loop.call_later(max(0.0, self.last + FULL_EVERY_S - self.clock()), self._due)
+
+    def _due(self) -> None:
+        self.pending = False
+        gc.collect()                     # (observe() notes it and hands the heap back)
 
     def observe(self, phase: str, info: dict) -> None:
         """``gc.callbacks`` entry (on whichever thread collects)."""
