@@ -172,7 +172,7 @@ class PageLink(pn.viewable.Viewer):
     "Copy link" copies it.
 
     :attr:`source` (named ``url_state``) must be in the document: the dashboard carries it in
-    a figure's tags.
+    the tags of its page mark (``Dashboard.mark``).
     """
 
     def __init__(self, store, **params):
@@ -264,7 +264,7 @@ class UploadGuard:
     the browser reports of it arrives in :attr:`report` and becomes a notice.
 
     :attr:`report` (named ``upload_refused``) must be in the document: the dashboard carries
-    it in a figure's tags.
+    it in the tags of its page mark (``Dashboard.mark``).
     """
 
     def __init__(self, store, doc=None):
