@@ -108,6 +108,20 @@ def test_every_dashboard_control_skips_the_debounce(compat):
     assert default > 0 and all(w._debounce == 0 for w in widgets)
 
 
+def test_every_tab_switch_and_choice_of_the_page_skips_the_debounce(compat):
+    # a tab opening or a preset waited Panel's 50 ms before the server even looked at it
+    from twomass_app.dashboard import MAIN_TABS, Dashboard
+
+    d = Dashboard()
+    for i in range(len(MAIN_TABS)):             # every view built
+        d.main_tabs.active = i
+    tabs = [d.main_tabs] + [c.tabs for c in d.compare.columns.values()]
+    r = d.robustness
+    choices = [d.preset.select, r.axis, r.n, r.metric]
+    assert pn.layout.Tabs()._debounce > 0
+    assert [t._debounce for t in tabs + choices] == [0] * 7
+
+
 # -- nothing private outside compat ---------------------------------------------------------
 def _private_names():
     """Private attribute names of Panel's and Bokeh's classes and of a few of their objects

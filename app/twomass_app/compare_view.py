@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import panel as pn
 
-from .compat import guard_client_changes
+from .compat import guard_client_changes, skip_server_debounce
 from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
@@ -19,8 +19,9 @@ SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagr
 
 
 def guarded_tabs(tabs, store, label="Tabs"):
-    """``tabs`` refusing an index out of range from the browser (a notice names ``label``)."""
-    return guard_client_changes(tabs, lambda prop, raw: store.refuse(
+    """``tabs`` refusing an index out of range from the browser (a notice names ``label``),
+    and handling a switch at once (not after Panel's 50 ms)."""
+    return guard_client_changes(skip_server_debounce(tabs), lambda prop, raw: store.refuse(
         label, refusal(prop, raw, f"is not a tab (0 to {len(tabs) - 1})")))
 
 

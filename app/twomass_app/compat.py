@@ -78,7 +78,7 @@ def skip_server_debounce(widget, ms: int = SERVER_DEBOUNCE_MS):
 
     Parameters
     ----------
-    widget : panel.widgets.Widget
+    widget : panel.widgets.Widget or panel.layout.Tabs
     ms : int
         The wait instead of Panel's 50 ms (``benchmarks/trivial_app.py`` takes it from its link).
 

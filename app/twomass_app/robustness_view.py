@@ -17,7 +17,7 @@ from bokeh.plotting import figure
 
 import twomass as tm
 
-from .compat import guard_client_changes
+from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .jobs import MAPS, Busy, MapJob
 from .state import FIELDS, same, value_text
@@ -132,6 +132,8 @@ class RobustnessView(pn.viewable.Viewer):
                                   disable_math=True, name="robustness_stale",
                                   stylesheets=[".tm-stale { background: #fdecea; border: 1px "
                                                "solid #e6a19a; padding: 4px 10px; }"])
+        for w in (self.axis, self.n, self.metric):
+            skip_server_debounce(w)
         for w in (self.axis, self.n, self.metric, self.button):
             guard_client_changes(w, lambda prop, raw, w=w: self.refuse(
                 w.label, refusal(prop, raw, "is not one of the choices")

@@ -18,7 +18,7 @@ from bokeh.models import ColumnDataSource, CustomJS
 import twomass as tm
 
 from . import exports
-from .compat import guard_client_changes
+from .compat import guard_client_changes, skip_server_debounce
 from .compute import VARIANT_METRICS
 from .controls import refusal
 from .state import FIELDS, QUERY_KEYS, same, to_query, value_text
@@ -101,7 +101,7 @@ class PresetView(pn.viewable.Viewer):
         self.store = store
         self.select = pn.widgets.Select(label="Preset", options=[CUSTOM] + list(PRESETS),
                                         value=matching_preset(store.fields()), width=260)
-        guard_client_changes(self.select, lambda prop, raw: store.refuse(
+        guard_client_changes(skip_server_debounce(self.select), lambda prop, raw: store.refuse(
             "Preset", refusal(prop, raw, "is not a preset")))
         self._showing = False
         self.select.param.watch(self._chosen, "value")
