@@ -6,7 +6,7 @@ from bokeh.models import CustomJS
 from tornado.ioloop import IOLoop
 
 from twomass_app.compat import PAINT_SHIMS_JS, quiet_refused_client_values
-from twomass_app.dashboard import Dashboard, release_memory
+from twomass_app.dashboard import Dashboard
 from twomass_app.startup import freeze_startup_heap, log_threading_layer
 
 pn.extension(notifications=False)
@@ -18,7 +18,6 @@ quiet_refused_client_values()     # a client value Bokeh refuses: one log line, 
 dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing
 pn.state.onload(dashboard.page_loaded)
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=PAINT_SHIMS_JS))
-pn.state.on_session_destroyed(release_memory)
 # location=False: no panel Location, which parses the query itself and fails the whole session
 # on a value Python cannot convert (an integer of > 4,300 digits); the app reads the link itself
 dashboard.servable(title="twomass: fast vs slow disturbance observer", location=False)

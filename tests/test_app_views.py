@@ -154,15 +154,21 @@ def test_full_collections_come_at_most_once_per_interval_and_only_when_needed(mo
 
 def test_ended_sessions_are_collected_together_within_the_interval_and_their_heap_handed_back(
         monkeypatch):
-    # a class closing its laptops ends tens of sessions: one full collection for all of them,
-    # not sooner than FULL_EVERY_S after the last one, then the heap goes back to the OS
+    # sessions that end share one full collection, not sooner than FULL_EVERY_S after the last
+    # one unless DEAD_PAGES_MAX pages wait (a class reloading its pages); then the heap goes
+    # back to the OS
     from twomass_app import startup
 
-    now, trims, calls, timers, runs = [1000.0], [], [], [], []
+    now, trims, calls, timers, runs = [1000.0], [], [], {}, []
 
     class Loop:
         def call_later(self, delay, fn):
-            timers.append((delay, fn))
+            handle = object()
+            timers[handle] = (delay, fn)
+            return handle
+
+        def remove_timeout(self, handle):
+            del timers[handle]
 
         def add_callback(self, fn):
             calls.append(fn)
@@ -177,22 +183,49 @@ def test_ended_sessions_are_collected_together_within_the_interval_and_their_hea
         "stop", {"generation": 2}))
     c.observe("stop", {"generation": 2})          # a full collection now, no session ended
     assert calls == [] and trims == []            # nothing to hand back
+    opened = 2 * (startup.DEAD_PAGES_MAX - 1) + 5 + 5
+    for _ in range(opened):                       # a class has its pages open
+        c.session_started()
     now[0] += 20.0
-    for _ in range(25):
+    few = startup.DEAD_PAGES_MAX - 1
+    for _ in range(few):
         c.sessions_ended(loop)
-    assert len(timers) == 1                       # one collection for all 25
-    delay, due = timers[0]
+    ((delay, due),) = timers.values()             # one collection for all of them
     assert delay == pytest.approx(startup.FULL_EVERY_S - 20.0)
     assert {getattr(f, "__name__", "") for f in calls} == {"drop_panels_collection"}
     now[0] += delay
     due()
     assert runs == [now[0]]
-    trim = [f for f in calls if f is startup._trim or getattr(f, "__name__", "") == "<lambda>"]
-    assert len(calls) == 26 and len(trim) == 1    # 25 cancellations, then one hand-back
+    trim = [f for f in calls if getattr(f, "__name__", "") == "<lambda>"]
+    assert len(calls) == few + 1 and len(trim) == 1   # the cancellations, then one hand-back
     trim[0]()
     assert trims == [1]
     c.observe("stop", {"generation": 2})          # later collections: nothing more to give
-    assert len(calls) == 26
+    assert len(calls) == few + 1
+    # right after that collection, a burst: the pages wait for the interval until there are
+    # DEAD_PAGES_MAX of them, then they are collected at once
+    timers.clear()
+    now[0] += 1.0
+    for _ in range(startup.DEAD_PAGES_MAX - 1):
+        c.sessions_ended(loop)
+    ((delay, _),) = timers.values()
+    assert delay == pytest.approx(startup.FULL_EVERY_S - 1.0)
+    for _ in range(5):                            # the 10th and more
+        c.sessions_ended(loop)
+    ((delay, due),) = timers.values()             # the later one was replaced
+    assert delay == 0.0
+    due()
+    assert runs[-1] == now[0] and len(runs) == 2
+    # the last open pages close: nobody is held up by a collection, so it comes at once
+    timers.clear()
+    now[0] += 1.0
+    for _ in range(4):
+        c.sessions_ended(loop)
+    ((delay, _),) = timers.values()
+    assert delay > 0 and c.live == 1
+    c.sessions_ended(loop)
+    ((delay, due),) = timers.values()
+    assert delay == 0.0 and c.live == 0
 
 
 def test_the_start_is_frozen_once_and_full_collections_are_left_to_the_collector():

@@ -40,15 +40,6 @@ MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import
 BUILDING, BUILT = "page_building", "page_built"
 
 
-def release_memory(session_context) -> None:
-    """After a session ends (``pn.state.on_session_destroyed``): its page is collected with
-    the process's next full collection allowed, and the heap it frees is handed back to the OS
-    (:class:`.startup.Collector`)."""
-    from tornado.ioloop import IOLoop
-
-    COLLECTOR.sessions_ended(IOLoop.current())
-
-
 class Dashboard(pn.viewable.Viewer):
     """Side-by-side fast/slow observer comparison: the views of one :class:`~.store.Store`.
 
@@ -86,7 +77,8 @@ class Dashboard(pn.viewable.Viewer):
             self.store)
         self.main_tabs.param.watch(self._on_main_tab, "active")
         if doc is not None:
-            pn.state.on_session_destroyed(lambda session_context: self.close())
+            COLLECTOR.session_started()
+            pn.state.on_session_destroyed(lambda session_context: self._ended())
         # the rest of the page, a step per turn of the event loop (at once without a session)
         in_turns(doc, self.build_steps())
 
@@ -148,6 +140,14 @@ class Dashboard(pn.viewable.Viewer):
         """Call once the browser has the document (``pn.state.onload``): the URL gets the full
         query."""
         self.link.page_loaded()
+
+    def _ended(self) -> None:
+        """The session has ended: stop its work; its page is garbage for the process's next
+        full collection (:class:`.startup.Collector`), which hands the heap back to the OS."""
+        from tornado.ioloop import IOLoop
+
+        self.close()
+        COLLECTOR.sessions_ended(IOLoop.current())
 
     def close(self) -> None:
         """The page has closed: drop its waiting computations and its map."""

@@ -50,6 +50,9 @@ GC_THRESHOLDS = (50_000, 20, 2**31 - 1)
 #: Seconds between two full collections of a process, at least (each holds the event loop
 #: ~0.1-0.3 s with fifteen pages open, the start frozen).
 FULL_EVERY_S = 120.0
+#: Pages of ended sessions that may wait for the next collection (each holds a few MB): a
+#: class reloading its pages gets a collection per this many, not one per 120 s.
+DEAD_PAGES_MAX = 10
 #: Modules a page imports only when it first needs them; imported before the freeze so that
 #: their objects are frozen with the rest of the start.
 LATE_IMPORTS = ("control", "twomass_app.theory", "twomass_app.robustness_view",
@@ -96,7 +99,8 @@ class Collector:
     :data:`FULL_EVERY_S` at most, when objects reached the old generation since the last.
 
     Pages of ended sessions are garbage in cycles: they are collected with the next full
-    collection due, and the freed heap is handed back to the OS after it. (Panel would collect
+    collection due, or at once when :data:`DEAD_PAGES_MAX` of them wait, and the freed heap
+    is handed back to the OS after it. (Panel would collect
     in full ~5 s after every burst of ended sessions: :func:`.compat.drop_panels_collection`
     cancels that; any full collection counts as this one's last.)
 
@@ -111,7 +115,9 @@ class Collector:
         self.last = -math.inf      # when the last full collection (anyone's) ended
         self.loop = None
         self.trim_wanted = False
-        self.pending = False       # a collection is due (ended sessions)
+        self.ended = 0             # sessions ended since the last full collection
+        self.live = 0              # sessions whose pages are open
+        self._timer = None         # (handle, when) of the collection due for them
 
     def start(self, loop) -> None:
         """Follow every full collection and collect every :data:`FULL_EVERY_S` if needed;
@@ -121,25 +127,38 @@ class Collector:
             gc.callbacks.append(self.observe)
             loop.call_later(FULL_EVERY_S, self.tick)
 
+    def session_started(self) -> None:
+        """A page opened (its session's document is being built)."""
+        self.live += 1
+
     def sessions_ended(self, loop) -> None:
-        """Pages closed: collect them with the next full collection allowed (sessions that end
-        before it share it), and hand their heap back to the OS after it."""
+        """A page closed: collect it with the next full collection allowed (pages that close
+        before it share it); at once when :data:`DEAD_PAGES_MAX` pages wait, or when no page
+        is open any more (a collection then holds up nobody). The heap goes back to the OS
+        after it."""
         from .compat import drop_panels_collection
 
         self.trim_wanted = True
+        self.ended += 1
+        self.live = max(0, self.live - 1)
         loop.add_callback(drop_panels_collection)   # after Panel scheduled it (next turn)
-        if not self.pending:
-            self.pending = True
-            loop.call_later(max(0.0, self.last + FULL_EVERY_S - self.clock()), self._due)
+        now = self.clock()
+        at = now if self.ended >= DEAD_PAGES_MAX or self.live == 0 else \
+            max(now, self.last + FULL_EVERY_S)
+        if self._timer is not None:
+            if self._timer[1] <= at:     # one is due as soon: it collects these pages too
+                return
+            loop.remove_timeout(self._timer[0])
+        self._timer = (loop.call_later(at - now, self._due), at)
 
     def _due(self) -> None:
-        self.pending = False
+        self._timer = None
         gc.collect()                     # (observe() notes it and hands the heap back)
 
     def observe(self, phase: str, info: dict) -> None:
         """``gc.callbacks`` entry (on whichever thread collects)."""
         if phase == "stop" and info.get("generation") == 2:
-            self.last = self.clock()
+            self.last, self.ended = self.clock(), 0
             if self.trim_wanted and self.loop is not None:
                 self.trim_wanted = False
                 self.loop.add_callback(_trim)      # (thread-safe)
