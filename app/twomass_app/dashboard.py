@@ -29,8 +29,8 @@ from . import theory
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .jobs import in_turns
-from .startup import COLLECTOR
 from .robustness_view import RobustnessView
+from .startup import COLLECTOR
 from .store import Store
 from .views import BusyView, ExportView, NoticeView, PageLink, PresetView, UploadGuard, VariantsView
 
@@ -122,8 +122,7 @@ class Dashboard(pn.viewable.Viewer):
         while its tab is open."""
         name = MAIN_TABS[event.new]
         with pn.io.hold():
-            if name != "Compare":
-                self._fill(name)
+            self._fill(name)
             self.store.variants_open = name == "Variants"
 
     def _load_cell(self, changes: dict) -> None:

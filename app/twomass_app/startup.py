@@ -3,13 +3,13 @@
 **Garbage collection.** A full collection traverses every container object of the process
 and holds its event loop meanwhile. What the process imported at start (numba, SciPy, Bokeh,
 Panel, ... ~310,000 objects) is most of them, and never garbage: a full collection took
-~0.2 s with one page open and 0.3-0.7 s with fifteen, and a class's updates made one every
-~5 s per process, so one update in twenty waited for one (benchmarks/RESULTS.md).
+~0.2 s with one page open and 0.3-0.7 s with fifteen, and one 60 s class run on two processes
+had 38 of them (benchmarks/RESULTS.md).
 :func:`freeze_startup_heap` moves the start's objects out of the collector's sight
 (``gc.freeze``) and lets more allocations pass between young collections
 (:data:`GC_THRESHOLDS`), so short-lived cycles die young. Python's own full collections are
 then off: each page built pushes its ~21,000 objects into the old generation, and Python
-collected it in full every few page builds (23 times a minute with a class opening its pages).
+collected it in full every few page builds.
 :data:`COLLECTOR` runs them instead, on the event loop, at most one per :data:`FULL_EVERY_S`:
 when sessions have ended (a closed page is garbage in cycles; Panel's own collection after
 them is cancelled) or objects reached the old generation.
@@ -34,6 +34,8 @@ import math
 import threading
 import time
 
+from .compat import drop_panels_collection
+
 log = logging.getLogger("twomass.app")
 
 #: the layer that is not thread-safe (batches are serialized under it)
@@ -47,8 +49,8 @@ _layer: str | None = None          # set by the first call in this process
 #: (Python's default 700), young collections per middle one, and (never: :data:`COLLECTOR`
 #: runs the full ones) middle ones per full one.
 GC_THRESHOLDS = (50_000, 20, 2**31 - 1)
-#: Seconds between two full collections of a process, at least (each holds the event loop
-#: ~0.1-0.3 s with fifteen pages open, the start frozen).
+#: Seconds between two full collections of a process, at least (each held the event loop
+#: 0.2-0.7 s in the class benchmark, the start frozen).
 FULL_EVERY_S = 120.0
 #: Pages of ended sessions that may wait for the next collection (each holds a few MB): a
 #: class reloading its pages gets a collection per this many, not one per 120 s.
@@ -100,9 +102,9 @@ class Collector:
 
     Pages of ended sessions are garbage in cycles: they are collected with the next full
     collection due, or at once when :data:`DEAD_PAGES_MAX` of them wait, and the freed heap
-    is handed back to the OS after it. (Panel would collect
-    in full ~5 s after every burst of ended sessions: :func:`.compat.drop_panels_collection`
-    cancels that; any full collection counts as this one's last.)
+    is handed back to the OS after it. (Panel would collect in full ~5 s after every burst of
+    ended sessions: :func:`.compat.drop_panels_collection` cancels that; any full collection
+    counts as this one's last.)
 
     Parameters
     ----------
@@ -136,8 +138,6 @@ class Collector:
         before it share it); at once when :data:`DEAD_PAGES_MAX` pages wait, or when no page
         is open any more (a collection then holds up nobody). The heap goes back to the OS
         after it."""
-        from .compat import drop_panels_collection
-
         self.trim_wanted = True
         self.ended += 1
         self.live = max(0, self.live - 1)
