@@ -5,7 +5,8 @@ import panel as pn
 from bokeh.models import CustomJS
 from tornado.ioloop import IOLoop
 
-from twomass_app.compat import PAINT_SHIMS_JS, quiet_refused_client_values
+from twomass_app.compat import (PAINT_SHIMS_JS, quiet_refused_client_values,
+                               serialize_without_defaults)
 from twomass_app.dashboard import Dashboard
 from twomass_app.startup import freeze_startup_heap, log_threading_layer
 
@@ -14,6 +15,7 @@ logging.getLogger("twomass.app").setLevel(logging.INFO)
 log_threading_layer()             # once per process: "numba threading layer: omp"
 freeze_startup_heap(IOLoop.current())   # once per process: the start leaves the collector
 quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback
+serialize_without_defaults()      # a page's pull: Bokeh's defaults are not computed to be dropped
 
 dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing
 pn.state.onload(dashboard.page_loaded)

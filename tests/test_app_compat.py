@@ -358,3 +358,62 @@ def test_drop_panels_collection_cancels_the_collection_panel_schedules_when_a_pa
         assert compat.drop_panels_collection() is False  # and is gone
     finally:
         compat.drop_panels_collection()
+
+
+# -- serialize_without_defaults ---------------------------------------------------------
+def _whole_page_json(counting=None):
+    """The JSON of a dashboard's document with every tab and sub-tab built, its model ids and
+    default names renumbered in order of appearance (two builds of one page then compare
+    equal), twice:
+    a first pull and a second one (the first materializes unstable defaults).
+
+    ``counting``: a list whose first item is set True during the pulls."""
+    from bokeh.document import Document
+    from twomass_app.dashboard import Dashboard
+
+    doc = Document()
+    dash = Dashboard()
+    doc.add_root(dash.__panel__().get_root(doc))
+    for k in range(len(dash.main_tabs)):
+        dash.main_tabs.active = k
+    for column in dash.compare.columns.values():
+        for k in range(len(column.tabs)):
+            column.tabs.active = k
+    pulls = []
+    for _ in range(2):
+        if counting is not None:
+            counting[0] = True
+        text = json.dumps(doc.to_json(deferred=False), sort_keys=True)
+        if counting is not None:
+            counting[0] = False
+        ids = {}
+        # Bokeh's ids ("p1234") and Panel's default names ("Column00193") count up per process
+        pulls.append(re.sub(r'"(p\d+|[A-Z]\w*?\d{5})"',
+                            lambda m: '"#%d"' % ids.setdefault(m.group(1), len(ids)), text))
+    return pulls, len(doc.models)
+
+
+def test_serialize_without_defaults_gives_bokehs_json_and_skips_its_default_lookups(
+        compat, monkeypatch):
+    from bokeh.core.has_props import HasProps
+    from bokeh.core.property import descriptors
+
+    stock = compat._STOCK_QUERY or HasProps.query_properties_with_values
+    monkeypatch.setattr(HasProps, "query_properties_with_values", stock)
+    monkeypatch.setattr(compat, "_STOCK_QUERY", None)
+    reads, counting = [], [False]
+    real_default = descriptors.PropertyDescriptor._get_default
+    monkeypatch.setattr(descriptors.PropertyDescriptor, "_get_default", lambda self, obj: (
+        counting[0] and reads.append(1)) or real_default(self, obj))
+    before, n_models = _whole_page_json(counting)
+    stock_reads = len(reads)
+    assert compat.serialize_without_defaults() is True
+    assert compat.serialize_without_defaults() is False          # once
+    reads.clear()
+    after, n_after = _whole_page_json(counting)
+    assert n_models == n_after > 800                              # every tab was built
+    assert after == before                                        # first and second pull alike
+    # in a pull the stock query computes every unset property's default (tens of thousands
+    # here); the shim only those it has to read (unstable defaults: made on the first read,
+    # then handed back from where Bokeh keeps them)
+    assert stock_reads > 20000 and len(reads) < stock_reads / 2, (len(reads), stock_reads)

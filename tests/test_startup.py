@@ -97,3 +97,11 @@ def test_the_app_logs_it_at_start():
     main = (APP / "main.py").read_text()
     assert re.search(r"^from twomass_app\.startup import .*\blog_threading_layer\b", main, re.M)
     assert "\nlog_threading_layer()" in main
+
+
+def test_the_app_serializes_without_computing_dropped_defaults():
+    # the shim is tested in test_app_compat; here: the served app puts it in, once per process
+    main = (APP / "main.py").read_text()
+    assert re.search(r"^from twomass_app\.compat import \([^)]*\bserialize_without_defaults\b",
+                     main, re.M)
+    assert "\nserialize_without_defaults()" in main

@@ -20,7 +20,10 @@ relies on changes, so that an upgrade shows here and nowhere else.
   a ``<style>`` element that changes nothing is skipped;
 - :func:`drop_panels_collection` cancels the full garbage collection Panel schedules (under
   the task name :data:`PANEL_GC_TASK`) a few seconds after a session's document is destroyed:
-  the app's own collector (``startup.Collector``) runs them, at most once per interval.
+  the app's own collector (``startup.Collector``) runs them, at most once per interval;
+- :func:`serialize_without_defaults` replaces Bokeh's ``HasProps.query_properties_with_values``
+  for serialization (``include_defaults=False``) with one that does not compute the defaults
+  it drops: the same JSON, a page's pull ~5× faster.
 """
 from __future__ import annotations
 
@@ -281,4 +284,84 @@ def drop_panels_collection() -> bool:
         pn.state.cancel_task(PANEL_GC_TASK)
     except KeyError:
         return False
+    return True
+
+
+_STOCK_QUERY = None                  # Bokeh's HasProps.query_properties_with_values, once saved
+_MUST_READ: dict[type, frozenset] = {}   # model class -> properties whose read has an effect
+
+
+def _must_read(obj) -> frozenset:
+    """Properties of ``type(obj)`` that Bokeh's query has to read even when it drops the value:
+    an unstable default (a container or model made on first read, then kept and serialized) or
+    no default at all (the read raises ``UnsetValueError``, or gives ``Undefined``)."""
+    from bokeh.core.property.singletons import Undefined
+
+    cls = type(obj)
+    if cls not in _MUST_READ:
+        overrides = cls._overridden_defaults()
+        _MUST_READ[cls] = frozenset(
+            key for key in obj.properties(_with_props=True)
+            if obj.lookup(key).has_unstable_default(obj)
+            or overrides.get(key, obj.lookup(key).property._default) is Undefined)
+    return _MUST_READ[cls]
+
+
+def _query_properties_with_values(self, query, *, include_defaults=True,
+                                  include_undefined=False):
+    """Bokeh's ``HasProps.query_properties_with_values`` without computing the defaults it
+    drops: with ``include_defaults=False`` (every serialization) it reads every property and
+    then keeps only those set, themed or with an unstable default; this reads those (and
+    :func:`_must_read`) only. Same result, same side effects."""
+    if include_defaults:
+        return _STOCK_QUERY(self, query, include_defaults=True,
+                            include_undefined=include_undefined)
+    from bokeh.core.property.descriptors import UnsetValueError
+    from bokeh.core.property.singletons import Undefined
+    from bokeh.core.property.wrappers import PropertyValueContainer
+
+    selected = set(self._property_values) | set(self._unstable_default_values)
+    themed_values = self.themed_values()
+    themed = set(themed_values) if themed_values is not None else set()
+    selected |= themed
+    must = _must_read(self)
+    result = {}
+    for key in self.properties(_with_props=True):
+        if key not in selected and key not in must:
+            continue                  # Bokeh would compute its default and drop it
+        descriptor = self.lookup(key)
+        if not query(descriptor):
+            continue
+        try:
+            value = descriptor.get_value(self)
+        except UnsetValueError:
+            if not include_undefined:
+                raise
+            value = Undefined
+        else:
+            if key not in selected:
+                continue
+            if (key not in themed and isinstance(value, PropertyValueContainer)
+                    and key in self._unstable_default_values):
+                continue
+        result[key] = value
+    return result
+
+
+def serialize_without_defaults() -> bool:
+    """Make Bokeh's serialization skip the defaults it computes and drops (idempotent).
+
+    Bokeh 3.9's ``HasProps.query_properties_with_values`` (``bokeh/core/has_props.py``) reads
+    every property of a model, default or not, before it drops the unset ones ("TODO: this
+    should happen before get_value()"): 20,545 default computations in five pulls of the
+    dashboard's document, ~70 % of each pull (benchmarks/RESULTS.md). Returns whether the shim
+    was put in now.
+    """
+    global _STOCK_QUERY
+    from bokeh.core.has_props import HasProps
+
+    if _STOCK_QUERY is not None:
+        return False
+    _STOCK_QUERY = HasProps.query_properties_with_values
+    HasProps.query_properties_with_values = _query_properties_with_values
     return True
