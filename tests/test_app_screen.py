@@ -23,6 +23,7 @@ import pytest
 from conftest import wait_until
 
 import twomass as tm
+from twomass_app.layout import DRAWER, NARROW_PX
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
@@ -300,10 +301,11 @@ def controls_mismatches(page_state, scen: tm.Scenario) -> list[str]:
     return bad
 
 
-def screen_mismatches(page, variants=False) -> list[str]:
+def screen_mismatches(page, variants=False, controls=True) -> list[str]:
     """All differences between what the page shows and what the core computes for its URL.
 
-    With ``variants`` the Variants table (its tab must be open) is checked too.
+    With ``variants`` the Variants table (its tab must be open) is checked too; without
+    ``controls`` the controls are not (a phone's folded drawer holds none).
     """
     ps = page.evaluate(_READ)
     try:
@@ -311,7 +313,7 @@ def screen_mismatches(page, variants=False) -> list[str]:
     except (ValueError, TypeError) as exc:
         return [f"URL {ps['url']!r} is not a valid state: {exc}"]
     comp = _computed(scen)
-    bad = controls_mismatches(ps, scen)
+    bad = controls_mismatches(ps, scen) if controls else []
     for o in ("fast", "slow"):
         if view in ("both", o):
             rows = ps["tables"].get(f"gains-{o}")
@@ -605,7 +607,6 @@ def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport)
     page.on("pageerror", lambda e: errors.append(str(e)))
     try:
         _open(page)
-        assert not wait_settled(lambda: screen_mismatches(page))
         shots = []
 
         def shot(name):
@@ -613,6 +614,18 @@ def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport)
             path = screenshot_dir / f"{viewport}_{name}.png"
             page.screenshot(path=str(path))
             shots.append(path)
+
+        if w <= NARROW_PX:      # a phone: the controls' drawer opens folded; open it to read them
+            page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('{DRAWER}')"
+                                   ".collapsed")
+            shot("compare_folded")
+            page.get_by_text("Parameters").first.click()
+            page.locator(".noUi-handle").first.wait_for(state="visible")
+            assert not wait_settled(lambda: screen_mismatches(page))
+            shot("drawer_open")
+            page.get_by_text("Parameters").first.click()
+        else:
+            assert not wait_settled(lambda: screen_mismatches(page))
 
         for k, (sub, (source, column)) in enumerate(SUB_TABS.items()):
             _tab(page, sub)
@@ -628,7 +641,8 @@ def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport)
             'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""")
         shot("robustness")
         _tab(page, "Variants")
-        assert not wait_settled(lambda: screen_mismatches(page, variants=True))
+        assert not wait_settled(lambda: screen_mismatches(page, variants=True,
+                                                          controls=w > NARROW_PX))
         shot("variants")
         _tab(page, "Theory")
         page.locator("math").nth(5).wait_for(state="attached")

@@ -13,6 +13,7 @@ from .compat import guard_client_changes, skip_server_debounce
 from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
+from .layout import FLOW_CSS, PLOTS_FIRST_CSS, touch
 from .tables import gains_html, gains_rows, table_pane
 
 SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
@@ -20,8 +21,8 @@ SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagr
 
 def guarded_tabs(tabs, store, label="Tabs"):
     """``tabs`` refusing an index out of range from the browser (a notice names ``label``),
-    and handling a switch at once (not after Panel's 50 ms)."""
-    return guard_client_changes(skip_server_debounce(tabs), lambda prop, raw: store.refuse(
+    handling a switch at once (not after Panel's 50 ms), with touch-sized headers on a phone."""
+    return guard_client_changes(skip_server_debounce(touch(tabs)), lambda prop, raw: store.refuse(
         label, refusal(prop, raw, f"is not a tab (0 to {len(tabs) - 1})")))
 
 
@@ -72,7 +73,7 @@ class ObserverColumn(pn.viewable.Viewer):
         self._pending = set(GROUPS)         # groups whose data is not sent yet
         self.ready = False                  # the time responses are not in the page yet
         self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
-                                visible=self.shown)
+                                visible=self.shown, stylesheets=[PLOTS_FIRST_CSS])
 
     @property
     def shown(self) -> bool:
@@ -163,7 +164,8 @@ class CompareView(pn.viewable.Viewer):
                 column.push()
 
     def __panel__(self):
-        return pn.Row(*self.columns.values(), sizing_mode="stretch_width")
+        # one above the other on a narrow screen
+        return pn.Row(*self.columns.values(), sizing_mode="stretch_width", stylesheets=[FLOW_CSS])
 
 
 def _with_legend(fig):

@@ -28,6 +28,7 @@ import param
 from bokeh.models import CustomJSTickFormatter
 
 from .compat import guard_client_changes, skip_server_debounce
+from .layout import touch
 from .state import check_value, same, value_text
 
 SLIDER_WIDTH = 290
@@ -384,6 +385,8 @@ class ControlsView(pn.viewable.Viewer):
                                     options={"PI": "pi", "I-P (no PI zero)": "ip"})
         c["view"] = plain(store, "view")
         self.items = c
+        for w in self.widgets():
+            touch(w)                   # 40 px touch targets on a phone
 
     def widgets(self) -> list:
         """Every widget of the controls (a composite's two included)."""

@@ -29,6 +29,7 @@ from . import theory
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .jobs import in_turns
+from .layout import FLOW_CSS, WRAP_CSS, drawer
 from .robustness_view import RobustnessView
 from .startup import COLLECTOR
 from .store import Store
@@ -158,7 +159,8 @@ class Dashboard(pn.viewable.Viewer):
         header = pn.Row(pn.pane.Markdown("## twomass — fast vs slow disturbance observer",
                                          margin=(0, 10)),
                         self.controls.items["view"], self.preset, self.link, self.busy,
-                        self.carrier, sizing_mode="stretch_width")
-        body = pn.Row(pn.Column(*self.controls_boxes, width=320), self.main_tabs,
-                      sizing_mode="stretch_width")
+                        self.carrier, sizing_mode="stretch_width", stylesheets=[WRAP_CSS])
+        # on a narrow screen (layout.NARROW_PX) the drawer is above the tabs, both full width
+        body = pn.Row(drawer(*self.controls_boxes, width=330), self.main_tabs,
+                      sizing_mode="stretch_width", stylesheets=[FLOW_CSS])
         return pn.Column(header, self.notice, body, sizing_mode="stretch_width")

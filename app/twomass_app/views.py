@@ -21,6 +21,7 @@ from . import exports
 from .compat import guard_client_changes, skip_server_debounce
 from .compute import VARIANT_METRICS
 from .controls import refusal
+from .layout import TOUCH_CSS, touch
 from .state import FIELDS, QUERY_KEYS, same, to_query, value_text
 from .tables import table_pane, variants_html
 
@@ -101,8 +102,9 @@ class PresetView(pn.viewable.Viewer):
         self.store = store
         self.select = pn.widgets.Select(label="Preset", options=[CUSTOM] + list(PRESETS),
                                         value=matching_preset(store.fields()), width=260)
-        guard_client_changes(skip_server_debounce(self.select), lambda prop, raw: store.refuse(
-            "Preset", refusal(prop, raw, "is not a preset")))
+        guard_client_changes(skip_server_debounce(touch(self.select)),
+                             lambda prop, raw: store.refuse(
+                                 "Preset", refusal(prop, raw, "is not a preset")))
         self._showing = False
         self.select.param.watch(self._chosen, "value")
         store.state.param.watch(lambda *events: self._show(), list(FIELDS))
@@ -147,7 +149,7 @@ _COPY_CSS = """
            font: inherit; font-size: 14px; padding: 6px 16px; cursor: pointer; }
 .tm-copy:hover { background: #005a8f; }
 .tm-copy:focus-visible { outline: 2px solid #1a1a1a; outline-offset: 2px; }
-"""
+""" + TOUCH_CSS
 _COPY_JS = """
 const url = window.location.href;
 function fallback() { window.prompt('Copy this link:', url); }

@@ -1,0 +1,89 @@
+"""The page on a narrow screen (a phone): one column, the controls in a drawer.
+
+Panel lays a page out once, on the server, without knowing the screen. The page is one layout
+for every screen, and narrow screens get it re-flowed by CSS in the layouts' own shadow roots
+(``stylesheets=``: media queries, public Panel API):
+
+- :data:`FLOW_CSS` on a row turns it into a column below :data:`NARROW_PX` (the controls above
+  the tabs; the two observer columns one above the other; the header's items wrapped);
+- :data:`FILL_CSS` on a fixed-width column makes it the screen's width there;
+- :data:`TOUCH_CSS` (:func:`touch`) gives every control a touch target of 40 px there, and
+  :data:`PLOTS_FIRST_CSS` puts an observer's plots above its gains table;
+- the controls sit in a collapsible card ("Parameters", :func:`drawer`); :data:`DRAWER_JS`
+  folds it when the page opens on a narrow screen, so that the plots are on the first screen;
+- :data:`PAGE_TEMPLATE` adds the viewport meta tag (without it a phone lays the page out ~1000
+  px wide and shrinks it to ~39 %).
+"""
+from __future__ import annotations
+
+import panel as pn
+
+#: Screens up to this width (CSS px) get the one-column page.
+NARROW_PX = 700
+_NARROW = f"@media (max-width: {NARROW_PX}px)"
+
+#: A row re-flowed into a column on a narrow screen (its children full width, in order, each
+#: as tall as its content: in a row they grow along the row, which in a column would be their
+#: height, from 0).
+FLOW_CSS = f"""{_NARROW} {{
+  :host {{ flex-direction: column !important; flex-wrap: nowrap !important;
+          width: 100% !important; }}
+  :host > * {{ flex: 0 0 auto !important; width: auto !important; max-width: 100% !important; }}
+}}"""
+#: A row whose items wrap onto more lines on a narrow screen (the page's header).
+WRAP_CSS = f"""{_NARROW} {{
+  :host {{ flex-wrap: wrap !important; }}
+}}"""
+#: A fixed-width column as wide as the screen on a narrow screen.
+FILL_CSS = f"""{_NARROW} {{
+  :host {{ width: 100% !important; max-width: 100% !important; }}
+}}"""
+
+#: Touch targets of at least 40 px on a narrow screen (a control's own shadow root: buttons,
+#: inputs, tab headers, a checkbox with its label, a slider handle's touch area); tab headers
+#: wrap onto more lines; a number box loses its 20 px spin arrows (it is typed on a phone).
+TOUCH_CSS = f"""{_NARROW} {{
+  .bk-btn, button, select, input:not([type=checkbox]), .bk-input {{ min-height: 40px; }}
+  :host(.bk-Checkbox) {{ min-height: 40px; display: flex; align-items: center; }}
+  input[type=checkbox] {{ width: 20px; height: 20px; }}
+  .bk-spin-wrapper {{ display: none !important; }}
+  .bk-header, .bk-headers-wrapper, .bk-headers {{ flex-wrap: wrap; }}
+  .bk-tab {{ min-height: 40px; display: flex; align-items: center; }}
+  .noUi-touch-area {{ position: absolute; left: -14px; right: -14px; top: -14px;
+                      bottom: -14px; width: auto; height: auto; }}
+}}"""
+#: A column whose first child (an observer's gains table; the first ``div`` of its shadow root,
+#: after the ``style`` elements) goes below the rest (its plots) on
+#: a narrow screen: the plots are what a phone shows first.
+PLOTS_FIRST_CSS = f"""{_NARROW} {{
+  :host > div:first-of-type {{ order: 1; }}
+}}"""
+
+
+def touch(widget):
+    """``widget`` with :data:`TOUCH_CSS` among its stylesheets (returned)."""
+    widget.stylesheets = [*widget.stylesheets, TOUCH_CSS]
+    return widget
+
+
+#: The page's head gets the viewport meta tag (Bokeh's ``Document.template``; Panel renders a
+#: string template as an extension of its base page).
+PAGE_TEMPLATE = ("{% block inner_head %}{{ super() }}"
+                 '<meta name="viewport" content="width=device-width, initial-scale=1">'
+                 "{% endblock %}")
+
+#: The name of the drawer's model in the page.
+DRAWER = "controls_drawer"
+#: On ``document_ready``: a narrow screen starts with the controls' drawer folded (the server
+#: learns it as any change of the card; a wide screen keeps it open).
+DRAWER_JS = f"""
+const card = Bokeh.documents[0].get_model_by_name('{DRAWER}');
+if (card && window.matchMedia('(max-width: {NARROW_PX}px)').matches) {{ card.collapsed = true; }}
+"""
+
+
+def drawer(*objects, width: int) -> pn.Card:
+    """The controls' drawer: a card titled "Parameters", ``width`` px wide and open (the
+    screen's width, and folded, on a narrow screen)."""
+    return pn.Card(*objects, title="Parameters", collapsible=True, collapsed=False,
+                   name=DRAWER, width=width, stylesheets=[FILL_CSS, TOUCH_CSS])
