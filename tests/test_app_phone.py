@@ -130,12 +130,17 @@ def test_phone_tabs_scroll_free_and_touch_sized(context_of):
         _tab(page, main)
         if shown:
             page.get_by_text(shown).first.wait_for(state="visible")
+        if main == "Robustness map":     # the maps too, once computed (small ones)
+            page.locator("select").filter(has_text="30").first.select_option("10")
+            page.get_by_role("button", name="Compute maps").tap()
+            page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
+                'robustness_slow'); return !!(s && s.data.image && s.data.image.length === 1); }""")
         b = _boxes(page)
         if b["scrollWidth"] > b["innerWidth"]:
             bad.append(f"{main}: page {b['scrollWidth']} px wide on a {b['innerWidth']} px screen")
-    b = _boxes(page)
-    bad += _small(b["tabs"], "tab") + _small(b["buttons"], "button")
-    bad += [f"select {s['w']:.0f}x{s['h']:.0f} px" for s in b["selects"] if s["h"] < TOUCH_PX]
+        bad += [f"{main}: {x}" for x in _small(b["tabs"], "tab") + _small(b["buttons"], "button")]
+        bad += [f"{main}: select {s['w']:.0f}x{s['h']:.0f} px" for s in b["selects"]
+                if s["h"] < TOUCH_PX - 0.5]
     assert not bad, "\n".join(bad)
     assert page.errors == []
 

@@ -512,7 +512,9 @@ def export_buttons(get_state: Callable[[], DashboardState],
     buttons = [pn.widgets.FileDownload(callback=cb, filename=FILENAMES[k], label=label,
                                        color="default", embed=False, auto=True, width=170)
                for k, label, cb in specs]
-    return pn.Row(*buttons, name="exports")
+    from .layout import WRAP_CSS, touch
+
+    return pn.Row(*map(touch, buttons), name="exports", stylesheets=[WRAP_CSS])
 
 
 #: Installed once per page: a file chosen in the import box that is larger than ``limit`` is
@@ -571,8 +573,10 @@ def import_widget(apply_values: Callable[[dict, list, str | None], None]):
 
     from .compat import guard_client_changes
 
-    widget = pn.widgets.FileInput(accept=".json", multiple=False,
-                                  label="Parameter file (.json)")
+    from .layout import touch
+
+    widget = touch(pn.widgets.FileInput(accept=".json", multiple=False,
+                                        label="Parameter file (.json)"))
 
     def _on_upload(event):
         data = event.new

@@ -20,6 +20,7 @@ import twomass as tm
 from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .jobs import MAPS, Busy, MapJob
+from .layout import FLOW_CSS, WRAP_CSS, touch
 from .state import FIELDS, same, value_text
 
 OBSERVERS = ("fast", "slow")
@@ -124,6 +125,8 @@ class RobustnessView(pn.viewable.Viewer):
         self.metric = pn.widgets.Select(label="Metric", options={v[0]: k for k, v in METRICS.items()},
                                         value="overshoot", width=200)
         self.button = pn.widgets.Button(label="Compute maps", color="primary", width=150)
+        for w in (self.axis, self.n, self.metric, self.button):
+            touch(w)                       # 40 px touch targets on a phone
         self.progress = pn.indicators.Progress(value=0, max=100, width=200, visible=False)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", disable_math=True)
         self._say("Press “Compute maps” (fast and slow, all other settings as in the Compare "
@@ -369,8 +372,9 @@ class RobustnessView(pn.viewable.Viewer):
 
     def __panel__(self):
         return pn.Column(
-            pn.Row(self.axis, self.n, self.metric, self.button, self.progress),
+            pn.Row(self.axis, self.n, self.metric, self.button, self.progress,
+                   stylesheets=[WRAP_CSS]),          # on a phone: wrapped, one map per line
             self.stale, self.status,
             pn.Row(*[pn.pane.Bokeh(self.figs[o], sizing_mode="stretch_width") for o in OBSERVERS],
-                   sizing_mode="stretch_width"),
+                   sizing_mode="stretch_width", stylesheets=[FLOW_CSS]),
             sizing_mode="stretch_width")

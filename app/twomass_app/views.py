@@ -21,7 +21,7 @@ from . import exports
 from .compat import guard_client_changes, skip_server_debounce
 from .compute import VARIANT_METRICS
 from .controls import refusal
-from .layout import TOUCH_CSS, touch
+from .layout import TOUCH_CSS, WRAP_CSS, touch
 from .state import FIELDS, QUERY_KEYS, same, to_query, value_text
 from .tables import table_pane, variants_html
 
@@ -257,7 +257,7 @@ class ExportView(pn.viewable.Viewer):
                              "and a file that cannot be read changes nothing."),
             exports.export_buttons(lambda: self.store.state, self.store.results_of_state),
             pn.Row(pn.pane.Markdown("**Load parameters (JSON):**"),
-                   exports.import_widget(self.import_values)),
+                   exports.import_widget(self.import_values), stylesheets=[WRAP_CSS]),
             sizing_mode="stretch_width", name="export")
 
 
