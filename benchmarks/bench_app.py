@@ -226,6 +226,32 @@ def tab_openings(browser, url):
     return out
 
 
+def tab_floor(browser, openings=6):
+    """Median first opening (s) of a tab of 1, 3 and 6 bare figures (``tab_floor_app.py``; the
+    dashboard's Frequency tab has six), each on a fresh page whose build is done."""
+    out = {}
+    with serve(ROOT / "benchmarks" / "tab_floor_app.py", "tab_floor_app") as url:
+        for query in ("?n=1", "?n=3", "?n=6", "?n=6&mode=grid"):
+            times = []
+            for _ in range(openings):
+                page = browser.new_page(viewport={"width": 1500, "height": 1200})
+                page.goto(url + query)
+                page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
+                page.wait_for_timeout(IDLE_BEFORE_TAB_MS)
+                page.evaluate(_PAINTED)
+                el = page.locator(".bk-tab", has_text="Frequency").first.element_handle()
+                t0 = time.perf_counter()
+                el.evaluate("e => e.click()")
+                page.wait_for_function(_HAS_DATA, arg=["freq_fast"], timeout=60000,
+                                       polling="raf")
+                page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
+                page.evaluate(_PAINTED)
+                times.append(time.perf_counter() - t0)
+                page.close()
+            out[query] = statistics.median(times[1:])
+    return out
+
+
 def compare(app: Path, baseline: Path, rounds: int, changes: int) -> None:
     """Alternate rounds of the trivial app, ``baseline`` and ``app`` (a fresh page each)."""
     from playwright.sync_api import sync_playwright
@@ -264,6 +290,9 @@ def main():
                     help="the app/ folder of another checkout (e.g. a git worktree of an older "
                          "commit): alternate rounds of it and this app")
     ap.add_argument("--rounds", type=int, default=6, help="rounds with --baseline-app")
+    ap.add_argument("--tab-floor", action="store_true",
+                    help="also open a tab of 1, 3 and 6 bare figures (tab_floor_app.py): what a "
+                         "first opening costs in BokehJS here, whatever the app does")
     args = ap.parse_args()
     if args.baseline_app is not None:
         compare(ROOT / "app", args.baseline_app, args.rounds, args.changes)
@@ -285,6 +314,7 @@ def main():
                                            tab_sources=["freq_fast", "freq_slow"])
             load_app = page_load(browser, url, APP_SOURCES, args.loads)
             tabs = tab_openings(browser, url)
+        floor = tab_floor(browser) if args.tab_floor else {}
         browser.close()
     ms = lambda t: f"{t * 1e3:5.0f} ms"  # noqa: E731
     print(f"1. key press -> all plots on screen updated and painted, median of {args.changes}:\n"
@@ -302,6 +332,11 @@ def main():
     for name, t in tabs.items():
         note = "  (computed on opening; not a tab-opening figure)" if name == "Variants table" else ""
         print(f"  {name:<22} {ms(t)}{note}")
+    if floor:
+        print("4. floor: first opening of a tab of bare figures (tab_floor_app.py), median:")
+        for query, t in floor.items():
+            print(f"  {query:<22} {ms(t)}   Frequency responses / this: "
+                  f"{tabs['Frequency responses'] / t:.2f}x")
 
 
 if __name__ == "__main__":
