@@ -18,7 +18,9 @@ PHONE = {"width": 390, "height": 844}
 PROJECTOR = {"width": 1366, "height": 768}
 TOUCH_PX = 40
 
-#: Boxes of what a user sees and touches, shadow roots included (visible ones only).
+#: Boxes of what a user sees and touches, shadow roots included (visible ones only). A mobile
+#: browser widens its layout viewport (innerWidth) to a page that overflows: both widths are
+#: compared with the screen's.
 _BOXES = r"""() => {
   const all = [];
   (function walk(root) { for (const el of root.querySelectorAll('*')) {
@@ -120,7 +122,7 @@ def test_phone_tabs_scroll_free_and_touch_sized(context_of):
                 fs.push(el); if (el.shadowRoot) walk(el.shadowRoot); } })(document);
             return fs.length >= n; }""", arg=2)
         b = _boxes(page)
-        if b["scrollWidth"] > b["innerWidth"]:
+        if max(b["scrollWidth"], b["innerWidth"]) > PHONE["width"]:
             bad.append(f"{sub}: page {b['scrollWidth']} px wide on a {b['innerWidth']} px screen")
         bad += [f"{sub}: a figure {f['w']:.0f} px wide" for f in b["figures"]
                 if f["w"] < 0.9 * PHONE["width"]]
@@ -136,7 +138,7 @@ def test_phone_tabs_scroll_free_and_touch_sized(context_of):
             page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
                 'robustness_slow'); return !!(s && s.data.image && s.data.image.length === 1); }""")
         b = _boxes(page)
-        if b["scrollWidth"] > b["innerWidth"]:
+        if max(b["scrollWidth"], b["innerWidth"]) > PHONE["width"]:
             bad.append(f"{main}: page {b['scrollWidth']} px wide on a {b['innerWidth']} px screen")
         bad += [f"{main}: {x}" for x in _small(b["tabs"], "tab") + _small(b["buttons"], "button")]
         bad += [f"{main}: select {s['w']:.0f}x{s['h']:.0f} px" for s in b["selects"]
@@ -150,7 +152,7 @@ def test_phone_drawer_opens_with_touch_sized_controls_that_work(context_of):
     page.get_by_text("Parameters").first.tap()
     assert wait_until(lambda: len(_boxes(page)["handles"]) >= 10, TIMEOUT_S), "drawer not open"
     b = _boxes(page)
-    assert b["scrollWidth"] <= b["innerWidth"]
+    assert max(b["scrollWidth"], b["innerWidth"]) <= PHONE["width"]
     small = [f"slider handle {h['w']:.0f}x{h['h']:.0f} px" for h in b["handles"]
              if min(h["w"], h["h"]) < TOUCH_PX - 0.5]
     small += _small(b["checks"], "checkbox") + _small(b["buttons"], "button")

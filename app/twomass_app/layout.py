@@ -39,6 +39,12 @@ FILL_CSS = f"""{_NARROW} {{
   :host {{ width: 100% !important; max-width: 100% !important; }}
 }}"""
 
+#: Tables and paragraphs (a long inline formula) wider than a narrow screen scroll inside
+#: their own box; the page does not.
+SCROLL_WIDE_CSS = f"""{_NARROW} {{
+  table {{ display: block; overflow-x: auto; max-width: 100%; }}
+  p, li {{ overflow-x: auto; max-width: 100%; }}
+}}"""
 #: Touch targets of at least 40 px on a narrow screen (a control's own shadow root: buttons,
 #: inputs, tab headers, a checkbox with its label, a slider handle's touch area); tab headers
 #: wrap onto more lines; a number box loses its 20 px spin arrows (it is typed on a phone).

@@ -101,7 +101,8 @@ def render(html: str) -> str:
 
 #: Lays out a display formula and its number (in the pane's shadow root).
 CSS = """
-.tm-eq { display: flex; align-items: center; gap: 1em; margin: 0.5em 0; overflow-x: auto; }
+.tm-eq { display: flex; align-items: center; gap: 1em; margin: 0.5em 0; overflow-x: auto;
+         max-width: 100%; }
 .tm-eq math { flex: 1 1 auto; }
 .tm-tag { flex: none; color: #444; }
 math { font-size: 1.05em; }

@@ -23,6 +23,7 @@ import numpy as np
 import twomass as tm
 
 from . import mathml
+from .layout import SCROLL_WIDE_CSS
 
 __all__ = ["ERRATA", "SECTIONS", "errata_markdown", "paper_values", "theory_panel",
            "values_table_html"]
@@ -295,14 +296,14 @@ errata).</p>
 ]
 
 _CSS = """
-:host { font-size: 15px; line-height: 1.45; }
+:host { font-size: 15px; line-height: 1.45; max-width: 100%; min-width: 0; }
 table { border-collapse: collapse; font-size: 0.9em; margin: 0.4em 0 1em; }
 th, td { border: 1px solid #ccc; padding: 2px 8px; text-align: left; vertical-align: top; }
 th { background: #f2f2f2; }
 td.num { font-family: ui-monospace, monospace; }
 tr.warn td { background: #fff3cd; }
 tr.bad td { background: #f8d7da; }
-"""
+""" + SCROLL_WIDE_CSS
 
 
 def theory_panel(R0: float = 1.0):
