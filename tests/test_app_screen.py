@@ -82,7 +82,8 @@ _READ = r"""() => {
     .filter(el => el.getBoundingClientRect().height > 0).map(text);
   const status = all.filter(el => el.getAttribute && el.getAttribute('role') === 'status')
     .filter(el => el.getBoundingClientRect().height > 0).map(text);
-  return {tables, sliders, inputs, selects, alerts, status, url: location.search};
+  const summary = all.filter(el => el.dataset && el.dataset.verdict === 'summary').map(text);
+  return {tables, sliders, inputs, selects, alerts, status, summary, url: location.search};
 }"""
 
 _NUMBER = re.compile(r"[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+−]?\d+)?%?|∞")
@@ -188,6 +189,12 @@ class Computed:
         return rows
 
 
+    def comparison(self):
+        """``tm.compare_observers`` of the two simulations and the real loops' slowest poles."""
+        return tm.compare_observers(self.sim["fast"].metrics, self.sim["slow"].metrics,
+                                    float(max(self.loop("fast").poles.real)),
+                                    float(max(self.loop("slow").poles.real)))
+
     def variants(self) -> dict:
         """Variant label -> the metrics shown per observer (fast, slow, PI), simulated afresh."""
         if getattr(self, "_variants", None) is None:
@@ -262,6 +269,40 @@ def gains_mismatches(rows, want: dict, o: str) -> list[str]:
     return bad
 
 
+def comparison_mismatches(rows, summary, comp: Computed) -> list[str]:
+    """Every difference between the rendered comparison (its table and its summary line) and
+    the metrics of fresh simulations of the state, compared by the core."""
+    want = comp.comparison()
+    if rows is None:
+        return ["comparison table not on the page"]
+    shown = {r[0]: r[1:] for r in rows if r}
+    bad = [] if list(shown) == [v.label for v in want] else [
+        f"comparison rows {list(shown)}, computed {[v.label for v in want]}"]
+    for v in want:
+        cells = shown.get(v.label)
+        if cells is None or len(cells) < 5:
+            continue
+        for cell, e, o in ((cells[0], v.fast, "fast"), (cells[1], v.slow, "slow")):
+            if math.isinf(e):
+                why = None if cell in ("never", "∞") else f"{cell!r}, computed {e}"
+            else:                     # the number, without its unit ("0.607 1/s")
+                why = numbers_differ(cell.split(" ")[0], [e])
+            if why:
+                bad.append(f"comparison {v.label}, {o}: {why}")
+        better = {"neither": "about equal"}.get(v.better, v.better)
+        if (cells[2], cells[3]) != (better, v.how_much):
+            bad.append(f"comparison {v.label}: shows {cells[2]!r}, {cells[3]!r}; computed "
+                       f"{better!r}, {v.how_much!r}")
+        if (v.better != "neither") != ("(eq." in cells[4]):
+            bad.append(f"comparison {v.label}: reason {cells[4]!r} for {v.better!r}")
+    n = len(want)
+    for o in ("fast", "slow"):
+        k = sum(v.better == o for v in want)
+        if not any(f"{o} observer better on {k} of {n}" in line for line in summary):
+            bad.append(f"summary {summary!r}: computed {o} better on {k} of {n}")
+    return bad
+
+
 def _slider(sliders, prefix):
     for k, v in sliders.items():
         if k.startswith(prefix):
@@ -321,6 +362,7 @@ def screen_mismatches(page, variants=False, controls=True) -> list[str]:
                 bad.append(f"gains-{o} table not on the page ({list(ps['tables'])})")
             else:
                 bad += gains_mismatches(rows, comp.gains(o), o)
+    bad += comparison_mismatches(ps["tables"].get("comparison"), ps["summary"], comp)
     if variants:
         rows = ps["tables"].get("variants")
         bad += (["variants table not on the page"] if rows is None

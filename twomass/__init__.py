@@ -30,3 +30,7 @@ from .robustness import RobustnessMap, robustness_map  # noqa: E402
 from .sampled import SampledLoop, sampled_loop  # noqa: E402
 
 __all__ += ["robustness_map", "RobustnessMap", "sampled_loop", "SampledLoop", "sampled"]
+
+from .compare import MetricVerdict, compare_observers  # noqa: E402
+
+__all__ += ["compare_observers", "MetricVerdict"]

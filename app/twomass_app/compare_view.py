@@ -1,4 +1,5 @@
-"""The Compare tab: per observer a gains table and four tabs of figures, side by side.
+"""The Compare tab: per observer a gains table and four tabs of figures, side by side, and
+which observer does better (a line above them, a table with the reasons below).
 
 Each view takes the store and follows it (Panel's store-and-views pattern): a new result
 (``Store.results``) is assigned to the sources in place, inside ``pn.io.hold()``, so the page
@@ -14,7 +15,8 @@ from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .layout import FLOW_CSS, PLOTS_FIRST_CSS, touch
-from .tables import gains_html, gains_rows, table_pane
+from .tables import (comparison_html, comparison_summary, gains_html, gains_rows,
+                     table_pane)
 
 SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
 
@@ -46,6 +48,27 @@ class GainsView(pn.viewable.Viewer):
 
     def __panel__(self):
         return self.pane
+
+
+class VerdictView(pn.viewable.Viewer):
+    """Which observer does better here: a line above the plots, a table with the reasons below
+    (``Results.comparison``, ``Results.reasons``; computed with every result, never canned)."""
+
+    def __init__(self, store, **params):
+        super().__init__(**params)
+        self.summary = table_pane(name="verdict_summary")
+        self.table = table_pane(name="verdict_table")
+        store.param.watch(lambda event: self._show(event.new), "results")
+        self._show(store.results)
+
+    def _show(self, res) -> None:
+        if res is None or not res.comparison:
+            return
+        self.summary.object = comparison_summary(res.comparison)
+        self.table.object = comparison_html(res.comparison, res.reasons)
+
+    def __panel__(self):
+        return self.table
 
 
 class ObserverColumn(pn.viewable.Viewer):
@@ -127,6 +150,7 @@ class CompareView(pn.viewable.Viewer):
         ranges = shared_ranges()
         self.ranges = RangeFitter(ranges)
         self.columns = {o: ObserverColumn(store, o, ranges) for o in OBSERVERS}
+        self.verdict = VerdictView(store)
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
@@ -164,8 +188,12 @@ class CompareView(pn.viewable.Viewer):
                 column.push()
 
     def __panel__(self):
-        # one above the other on a narrow screen
-        return pn.Row(*self.columns.values(), sizing_mode="stretch_width", stylesheets=[FLOW_CSS])
+        # the observers side by side (one above the other on a narrow screen), between the
+        # verdict's line and its table
+        return pn.Column(
+            self.verdict.summary,
+            pn.Row(*self.columns.values(), sizing_mode="stretch_width", stylesheets=[FLOW_CSS]),
+            self.verdict, sizing_mode="stretch_width")
 
 
 def _with_legend(fig):

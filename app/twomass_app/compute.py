@@ -30,6 +30,8 @@ class Results:
     metrics: dict = field(default_factory=dict)    # observer -> metrics dict (incl. "pi")
     cdm: dict = field(default_factory=dict)        # observer -> {"a_nominal": {...}, ...}
     notes: dict = field(default_factory=dict)      # observer -> text about the plots
+    comparison: tuple = ()                         # twomass.MetricVerdict per compared metric
+    reasons: dict = field(default_factory=dict)    # observer (+ "_load") -> why (the theory)
 
 
 def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
@@ -133,6 +135,7 @@ def compute_scenarios(scen: dict) -> Results:
     pi_sim = tm.simulate(scen["pi"])
     res.metrics["pi"] = pi_sim.metrics
     sampled = base.sample_time > 0
+    max_re = {}
     for o in OBSERVERS:
         s = scen[o]
         loop = _loop(s)
@@ -167,7 +170,42 @@ def compute_scenarios(scen: dict) -> Results:
         kind = "sampled real loop" if sampled else "linear real loop"
         res.verdict[o] = (f"{kind} {'stable' if stable_lin else 'UNSTABLE'} "
                           f"(max Re = {worst:.3g}); nonlinear simulation {nl}")
+        max_re[o] = worst
+        res.reasons[o] = reason(o, design, base.inertia_ratio)
+        res.reasons[o + "_load"] = reason(o, design, base.inertia_ratio, load=True)
+    res.comparison = tm.compare_observers(res.metrics["fast"], res.metrics["slow"],
+                                          max_re["fast"], max_re["slow"])
     return res
+
+
+#: Below this nominal inertia ratio the load-step rejection and the vibration suppression of
+#: the fast observer conflict (paper, section 5, on Fig. 14(a): R0 < 11/5).
+CONFLICT_R0 = 11 / 5
+
+
+def reason(observer: str, design, R0: float, load: bool = False) -> str:
+    """Why an observer does well, from the theory, with this design's numbers (one line).
+
+    Parameters
+    ----------
+    observer : {"fast", "slow"}
+    design : twomass.FastDesign or twomass.SlowDesign
+    R0 : float
+        The nominal inertia ratio J_L / J_M0.
+    load : bool, optional
+        For a load-step metric: the slow observer's line then adds, when R0 < 11/5, that the
+        fast observer's load-step rejection conflicts with its vibration suppression.
+    """
+    if observer == "fast":
+        return (f"virtual motor inertia J_M0/K, K = {design.K:.3g} (eq. 9): resonance ratio "
+                f"H = {design.H:.3g} (eqs. 8, 20), Manabe's polynomial (eqs. 17-19)")
+    text = (f"full compensation by a slow observer, ω_o = {design.omega_o:.3g} rad/s below ω_a "
+            f"(eq. 39), nominal inertia r·J_M0, r = {design.r:.3g} (eq. 38); robust as far as "
+            "γ_4 (eq. 37) is large")
+    if load and R0 < CONFLICT_R0:
+        text += (f"; at R0 = {R0:.3g} < 11/5 the fast observer's load rejection and vibration "
+                 "suppression conflict (section 5)")
+    return text
 
 
 #: Variants compared side by side in the Variants tab: (label, changes to the state).

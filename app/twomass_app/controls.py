@@ -43,8 +43,15 @@ if (a < 0.5 * Math.pow(10, -decimals) || a >= 1e5) {
 }
 return tick.toFixed(decimals);
 """
+#: A model error's value text: a signed percentage ("+20%": real = nominal (1 + err)).
+_PERCENT_JS = """
+const p = Math.round(tick * 1000) / 10;
+return (p > 0 ? "+" : "") + (Number.isInteger(p) ? p.toFixed(0) : p.toFixed(1)) + "%";
+"""
+#: Fields whose slider shows a signed percentage.
+PERCENT = ("err_JL", "err_JM", "err_Ks")
 #: Digits shown after the point, per slider field.
-DECIMALS = {"err_JL": 2, "err_JM": 2, "err_Ks": 2, "backlash": 3, "ref_step": 2,
+DECIMALS = {"backlash": 3, "ref_step": 2,
             "disturbance_step": 2, "disturbance_time": 1, "t_end": 1, "fast_cutoff_ratio": 1,
             "sample_time": 3, "torque_limit": 2, "slow_r": 2, "fast_H": 3}
 
@@ -103,6 +110,11 @@ class Formats:
         if decimals not in self._made:
             self._made[decimals] = value_format(decimals)
         return self._made[decimals]
+
+    def percent(self) -> CustomJSTickFormatter:
+        if "percent" not in self._made:
+            self._made["percent"] = CustomJSTickFormatter(code=_PERCENT_JS)
+        return self._made["percent"]
 
     def log(self) -> CustomJSTickFormatter:
         if "log" not in self._made:
@@ -206,7 +218,8 @@ class FieldSlider(_Composite):
         value = getattr(store.state, name)
         self.widget = self._watch(pn.widgets.FloatSlider(
             label=self.label, start=self.soft[0], end=self.soft[1], step=p.step,
-            format=formats.value(DECIMALS[name]), value=value, width=SLIDER_WIDTH),
+            format=formats.percent() if name in PERCENT else formats.value(DECIMALS[name]),
+            value=value, width=SLIDER_WIDTH),
             lambda v: self._set(clean(v)), check=lambda v: _checked(name, v))
         self.show()
 

@@ -132,6 +132,60 @@ def gains_html(observer: str, rows) -> str:
                       widths=("28%", "36%", "36%"), num_cols=(1,))
 
 
+# -- which observer does better -------------------------------------------------------------
+def _value(v: float, unit: str) -> str:
+    if math.isinf(v):
+        return "never" if unit == "s" else "∞"
+    if unit == "%":
+        return f"{v:.1%}"
+    return f"{v:.3g} {unit}"
+
+
+def comparison_rows(comparison, reasons: dict) -> list[tuple[str, ...]]:
+    """Rows of the comparison table: metric, fast, slow, better, by how much, why.
+
+    Parameters
+    ----------
+    comparison : sequence of twomass.MetricVerdict
+    reasons : dict
+        Observer -> the theory's reason (``compute.reason``), shown on the rows it wins;
+        ``<observer>_load`` on the load-step rows (:data:`LOAD_METRICS`).
+    """
+    def why(v):
+        key = f"{v.better}_load" if v.metric in LOAD_METRICS else v.better
+        return reasons.get(key, reasons.get(v.better, ""))
+
+    return [(v.label, _value(v.fast, v.unit), _value(v.slow, v.unit),
+             {"neither": "about equal"}.get(v.better, v.better), v.how_much, why(v))
+            for v in comparison]
+
+
+#: Metrics of the load step (their reasons may differ: ``compute.reason(load=True)``).
+LOAD_METRICS = ("dip", "recovery_time")
+
+
+def comparison_summary(comparison) -> str:
+    """One line: how many metrics each observer wins, and which (HTML, escaped)."""
+    won = {o: [v.label for v in comparison if v.better == o] for o in ("fast", "slow")}
+    even = sum(v.better == "neither" for v in comparison)
+    n = len(comparison)
+    parts = [f"<b>{o} observer</b> better on {len(won[o])} of {n}"
+             + (f" ({html.escape(', '.join(won[o]))})" if won[o] else "")
+             for o in ("fast", "slow")]
+    return (f'<p data-verdict="summary" class="tm-summary">Here: {"; ".join(parts)}; '
+            f'{even} about equal. Details and reasons below the plots.</p>')
+
+
+def comparison_html(comparison, reasons: dict) -> str:
+    """The comparison table (``data-table="comparison"``)."""
+    return table_html("comparison", ("metric", "fast", "slow", "better", "by how much",
+                                     "why (the theory)"),
+                      comparison_rows(comparison, reasons),
+                      widths=("19%", "10%", "10%", "8%", "13%", "40%"), num_cols=(1, 2),
+                      caption="Which observer does better here (the simulations and "
+                              "real loops above; ties within 2 %)", min_width=640)
+
+
 # -- variants ---------------------------------------------------------------------------------
 def variants_html(data: dict, metrics) -> str:
     """The Variants table: one row per variant, per observer one column per metric.
