@@ -170,10 +170,9 @@ def comparison_summary(comparison) -> str:
     even = sum(v.better == "neither" for v in comparison)
     n = len(comparison)
     parts = [f"<b>{o} observer</b> better on {len(won[o])} of {n}"
-             + (f" ({html.escape(', '.join(won[o]))})" if won[o] else "")
-             for o in ("fast", "slow")]
-    return (f'<p data-verdict="summary" class="tm-summary">Here: {"; ".join(parts)}; '
-            f'{even} about equal. Details and reasons below the plots.</p>')
+             + (f": {html.escape(', '.join(won[o]))}" if won[o] else "") for o in ("fast", "slow")]
+    return (f'<p data-verdict="summary" class="tm-summary">Here: {" · ".join(parts)} · '
+            f'{even} about equal · reasons below the plots</p>')
 
 
 def comparison_html(comparison, reasons: dict) -> str:
