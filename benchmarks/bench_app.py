@@ -194,7 +194,8 @@ TABS = {"Frequency responses": ["freq_fast", "freq_slow"],
         "Poles": ["poles_nominal_fast", "poles_nominal_slow"],
         "Coefficient diagram": ["cdm_a_nominal_fast", "cdm_a_nominal_slow"],
         "Robustness map": "Compute maps", "Variants": "Each row changes one thing",
-        "Theory": "Manabe's polynomial", "Export / import": "Load parameters"}
+        "Theory": "Comparison of Torsional Vibration Controls",   # (the paper's title)
+        "Export / import": "Load parameters"}
 
 
 def tab_openings(browser, url):

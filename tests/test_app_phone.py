@@ -127,8 +127,8 @@ def test_phone_tabs_scroll_free_and_touch_sized(context_of):
         bad += [f"{sub}: a figure {f['w']:.0f} px wide" for f in b["figures"]
                 if f["w"] < 0.9 * PHONE["width"]]
     for main, shown in (("Robustness map", "Compute maps"), ("Variants", "Each row changes"),
-                        ("Theory", "Manabe's polynomial"), ("Export / import", "Load parameters"),
-                        ("Compare", None)):
+                        ("Theory", "Comparison of Torsional Vibration Controls"),
+                        ("Export / import", "Load parameters"), ("Compare", None)):
         _tab(page, main)
         if shown:
             page.get_by_text(shown).first.wait_for(state="visible")
