@@ -9,6 +9,7 @@ from twomass_app.compat import (PAINT_SHIMS_JS, quiet_refused_client_values,
                                serialize_without_defaults)
 from twomass_app.dashboard import Dashboard
 from twomass_app.layout import DRAWER_JS, PAGE_TEMPLATE
+from twomass_app.views import HISTORY_KEYS_JS
 from twomass_app.startup import freeze_startup_heap, log_threading_layer
 
 pn.extension(notifications=False)
@@ -22,6 +23,7 @@ dashboard = Dashboard(query=pn.state.session_args)     # the link applies before
 pn.state.onload(dashboard.page_loaded)
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=PAINT_SHIMS_JS))
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=DRAWER_JS))   # a phone: folded
+pn.state.curdoc.js_on_event("document_ready", CustomJS(code=HISTORY_KEYS_JS))   # Ctrl+Z
 pn.state.curdoc.template = PAGE_TEMPLATE             # the viewport meta tag
 # location=False: no panel Location, which parses the query itself and fails the whole session
 # on a value Python cannot convert (an integer of > 4,300 digits); the app reads the link itself

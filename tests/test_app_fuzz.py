@@ -48,7 +48,10 @@ Events on disabled controls: a value in range sent to every disabled slider (r w
 = p`` is checked, H, and the torque limit once ``no torque limit`` has been checked: each
 checkbox is switched once to find what it disables), ``disabled: false`` sent to the same
 sliders, and a second click on each button that disables itself while it works (Compute maps):
-the click must not start a second run, and a notice must name the button. Taps with bad
+the click must not start a second run, and a notice must name the button; a click on Undo or
+Redo while it is disabled (nothing to go back or forward to): nothing may move, and a notice
+must name the button (the history's buttons are not clicked while enabled: that is a change
+of state, and every case compares with the state before it). Taps with bad
 coordinates on every figure that listens to taps (the robustness maps, once computed).
 
 Parameter files (the file input, as the browser sends a chosen file: ``mime_type``,
@@ -757,9 +760,19 @@ class Run:
             self.baseline = c.snapshot()
 
     async def button_cases(self):
-        """Click each button; one that disables itself while it works is clicked again then."""
+        """Click each button; one that disables itself while it works is clicked again then.
+        The history's buttons (:data:`HISTORY_BUTTONS`: a click on an enabled one is a change
+        of state, not a fault) are clicked only while disabled: nothing may change, and a notice
+        must name the button."""
         c = self.c
         for mid in c.of_kind("button"):
+            if c.text(mid) in HISTORY_BUTTONS:
+                if c.get(c.server, mid, "disabled") and c.text(mid) in ("Undo", "Redo"):
+                    label = c.text(mid)
+                    await self.case("button: click while disabled", f"button {label!r} clicked "
+                                    "while disabled", [label], True,
+                                    [bokeh_event("button_click", {"model": {"id": mid}})])
+                continue
             if c.get(c.server, mid, "disabled"):
                 continue
             first = len(c.events)
@@ -851,6 +864,10 @@ class Run:
         await c._write("PULL-DOC-REQ", {})
         _, content = await c._expect("PULL-DOC-REPLY", 60)
         self.final_doc = json.loads(content)["doc"]
+
+
+#: Buttons that walk or reset the page's history (``views.HistoryView``).
+HISTORY_BUTTONS = ("Undo", "Redo", "Reset to defaults", "Reset to preset")
 
 
 def _after(seconds: float):

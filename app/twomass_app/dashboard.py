@@ -12,7 +12,8 @@ view               module
 =================  ======================================================================
 controls           :class:`.controls.ControlsView` (``Widget.from_param`` + composites)
 notice             :class:`.views.NoticeView`
-header             :class:`.views.PresetView`, :class:`.views.PageLink`, :class:`.views.BusyView`
+header             :class:`.views.PresetView`, :class:`.views.HistoryView`,
+                   :class:`.views.PageLink`, :class:`.views.BusyView`
 Compare            :class:`.compare_view.CompareView` (two :class:`~.compare_view.ObserverColumn`)
 Robustness map     :class:`.robustness_view.RobustnessView`
 Variants           :class:`.views.VariantsView`
@@ -29,11 +30,12 @@ from . import theory
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .jobs import in_turns
-from .layout import FLOW_CSS, WRAP_CSS, drawer
+from .layout import FLOW_CSS, HEADER_CSS, drawer
 from .robustness_view import RobustnessView
 from .startup import COLLECTOR
 from .store import Store
-from .views import BusyView, ExportView, NoticeView, PageLink, PresetView, UploadGuard, VariantsView
+from .views import (BusyView, ExportView, HistoryView, NoticeView, PageLink, PresetView,
+                    UploadGuard, VariantsView)
 
 MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
 #: Name of the page's hidden mark model while the page is built, and once it is complete
@@ -61,6 +63,7 @@ class Dashboard(pn.viewable.Viewer):
         self.controls = ControlsView(self.store)
         self.notice = NoticeView(self.store)
         self.preset = PresetView(self.store)
+        self.history = HistoryView(self.store, self.preset)
         self.link = PageLink(self.store)
         self.busy = BusyView(self.store)
         self.compare = CompareView(self.store)
@@ -158,8 +161,9 @@ class Dashboard(pn.viewable.Viewer):
     def __panel__(self):
         header = pn.Row(pn.pane.Markdown("## twomass — fast vs slow disturbance observer",
                                          margin=(0, 10)),
-                        self.controls.items["view"], self.preset, self.link, self.busy,
-                        self.carrier, sizing_mode="stretch_width", stylesheets=[WRAP_CSS])
+                        self.controls.items["view"], self.preset, self.history, self.link,
+                        self.busy, self.carrier, sizing_mode="stretch_width",
+                        stylesheets=[HEADER_CSS])
         # on a narrow screen (layout.NARROW_PX) the drawer is above the tabs, both full width
         body = pn.Row(drawer(*self.controls_boxes, width=330), self.main_tabs,
                       sizing_mode="stretch_width", stylesheets=[FLOW_CSS])

@@ -34,6 +34,8 @@ FLOW_CSS = f"""{_NARROW} {{
 WRAP_CSS = f"""{_NARROW} {{
   :host {{ flex-wrap: wrap !important; }}
 }}"""
+#: The page's header: its items wrap onto a second line on any screen too narrow for them.
+HEADER_CSS = ":host { flex-wrap: wrap !important; row-gap: 4px; }"
 #: A fixed-width column as wide as the screen on a narrow screen.
 FILL_CSS = f"""{_NARROW} {{
   :host {{ width: 100% !important; max-width: 100% !important; }}

@@ -32,6 +32,9 @@ from .state import FIELDS, DashboardState, parse_query, run_steps, same, settle
 
 log = logging.getLogger("twomass.app")
 
+#: Most states the page's undo history keeps (the oldest go first).
+HISTORY_MAX = 100
+
 #: Integration steps per simulation up to which a Compare update runs at once on the event loop
 #: (the three runs then take a few ms); heavier ones run on a worker thread (:mod:`.jobs`).
 LIGHT_STEPS = 20_000
@@ -66,6 +69,8 @@ class Store(param.Parameterized):
     variants_for = param.Dict(default=None, allow_None=True)
     in_use = param.Dict(default={}, doc="""
         Values the designs use where the state leaves them to the design (slow_r, fast_H).""")
+    can_undo = param.Boolean(default=False, doc="An earlier state is in the history.")
+    can_redo = param.Boolean(default=False, doc="An undone state can be redone.")
 
     def __init__(self, state: DashboardState | None = None, query=None, doc=None, **params):
         super().__init__(**params)
@@ -75,6 +80,8 @@ class Store(param.Parameterized):
         self._accepted = self.fields()
         if query:
             self.load_query(query)
+        # the undo history: accepted field sets, oldest first; the link's state is the first
+        self._history, self._pos, self._traveling = [self.fields()], 0, False
         self.state.param.watch(self._on_fields, list(FIELDS))
         self.param.watch(lambda event: self.compute(), "variants_open")
         self._show_in_use()
@@ -125,6 +132,53 @@ class Store(param.Parameterized):
                 self._accept(notices)
         return notices
 
+    # -- undo, redo, reset -------------------------------------------------------------------
+    def _record(self) -> None:
+        """The accepted fields join the history (after the current place: a redo is lost)."""
+        if not hasattr(self, "_history") or self._traveling:   # (the link, before it starts)
+            return
+        now = self.fields()
+        if all(same(now[k], v) for k, v in self._history[self._pos].items()):
+            return
+        del self._history[self._pos + 1:]
+        self._history.append(now)
+        del self._history[:-HISTORY_MAX]
+        self._pos = len(self._history) - 1
+        self._show_history()
+
+    def _show_history(self) -> None:
+        self.param.update(can_undo=self._pos > 0, can_redo=self._pos < len(self._history) - 1)
+
+    def undo(self) -> list[str]:
+        """Back to the state before the last accepted change (when there is none: a notice,
+        and nothing changes)."""
+        return self._travel(-1, "Undo")
+
+    def redo(self) -> list[str]:
+        """Forward to the state the last undo left (when there is none: a notice, and nothing
+        changes)."""
+        return self._travel(+1, "Redo")
+
+    def _travel(self, step: int, source: str) -> list[str]:
+        k = self._pos + step
+        if not 0 <= k < len(self._history):     # a click the disabled button should not send
+            self.refuse(source, "there is no state to go to: nothing was changed"
+                        if step < 0 else "there is no undone state: nothing was changed")
+            return list(self.notices)
+        self._pos, self._traveling = k, True
+        try:
+            notices = self.apply(self._history[k], source=source)
+        finally:
+            self._traveling = False
+        self._show_history()
+        return notices
+
+    def reset(self, values: dict | None = None, source: str = "Reset") -> list[str]:
+        """Every field back to ``values`` (default: the defaults); undone like any change."""
+        defaults = DashboardState()
+        return self.apply(values if values is not None else
+                          {k: getattr(defaults, k) for k in FIELDS}, source=source)
+
     def refuse(self, source: str, message: str) -> None:
         """A notice for a value that was not taken (refused at the websocket, or by a control)."""
         self.say([f"{source}: {message}"])
@@ -150,6 +204,7 @@ class Store(param.Parameterized):
 
     def _accept(self, notices: list[str]) -> None:
         self._accepted = self.fields()
+        self._record()
         self.say(notices)
         self._show_in_use()
         self.compute()

@@ -101,11 +101,13 @@ class PresetView(pn.viewable.Viewer):
         super().__init__(**params)
         self.store = store
         self.select = pn.widgets.Select(label="Preset", options=[CUSTOM] + list(PRESETS),
-                                        value=matching_preset(store.fields()), width=260)
+                                        value=matching_preset(store.fields()), width=220)
         guard_client_changes(skip_server_debounce(touch(self.select)),
                              lambda prop, raw: store.refuse(
                                  "Preset", refusal(prop, raw, "is not a preset")))
         self._showing = False
+        #: the preset last chosen (or matched by the page's first state), None if none
+        self.chosen = self.select.value if self.select.value in PRESETS else None
         self.select.param.watch(self._chosen, "value")
         store.state.param.watch(lambda *events: self._show(), list(FIELDS))
 
@@ -113,6 +115,7 @@ class PresetView(pn.viewable.Viewer):
         if self._showing:
             return
         if event.new in PRESETS:
+            self.chosen = event.new
             self.store.apply(preset_values(event.new), source=f"Preset {event.new!r}")
         elif event.new != CUSTOM:
             self.store.refuse("Preset", f"{value_text(event.new)} is not a preset")
@@ -142,6 +145,78 @@ class BusyView(pn.viewable.Viewer):
 
     def __panel__(self):
         return self.pane
+
+
+#: Ctrl+Z / Ctrl+Shift+Z (or Ctrl+Y; ⌘ on a Mac) click the page's Undo / Redo buttons, unless
+#: the focus is in a text box (it keeps its own undo). Installed once per page.
+HISTORY_KEYS_JS = """
+if (!window.__twomass_history_keys) {
+  window.__twomass_history_keys = true;
+  const find = (label) => {
+    const stack = [document];
+    while (stack.length) {
+      const root = stack.pop();
+      for (const el of root.querySelectorAll('*')) {
+        if (el.tagName === 'BUTTON' && el.textContent.trim() === label) return el;
+        if (el.shadowRoot) stack.push(el.shadowRoot);
+      }
+    }
+    return null;
+  };
+  document.addEventListener('keydown', (ev) => {
+    if (!(ev.ctrlKey || ev.metaKey) || ev.altKey) return;
+    const k = (ev.key || '').toLowerCase();
+    const label = k === 'z' ? (ev.shiftKey ? 'Redo' : 'Undo') : (k === 'y' ? 'Redo' : null);
+    if (label === null) return;
+    const t = ev.composedPath()[0];
+    if (t && ((t.tagName === 'INPUT' && !['checkbox', 'radio', 'button'].includes(t.type))
+              || t.tagName === 'TEXTAREA' || t.isContentEditable)) return;
+    const button = find(label);
+    ev.preventDefault();
+    if (button && !button.disabled) button.click();
+  });
+}
+"""
+
+
+class HistoryView(pn.viewable.Viewer):
+    """Undo, Redo (also Ctrl+Z, Ctrl+Shift+Z: :data:`HISTORY_KEYS_JS`), and Reset to the
+    defaults or to the preset last chosen. Every click is checked on the server: one on a
+    disabled button (no state to go back to) changes nothing."""
+
+    def __init__(self, store, preset: PresetView, **params):
+        super().__init__(**params)
+        self.store, self.preset = store, preset
+        b = {name: touch(pn.widgets.Button(label=name, width=width, margin=(22, 2, 5, 2)))
+             for name, width in (("Undo", 58), ("Redo", 58), ("Reset to defaults", 128),
+                                 ("Reset to preset", 118))}
+        self.buttons = b
+        for w in b.values():
+            skip_server_debounce(w)
+        b["Undo"].on_click(lambda event: store.undo())
+        b["Redo"].on_click(lambda event: store.redo())
+        b["Reset to defaults"].on_click(lambda event: store.reset(source="Reset to defaults"))
+        b["Reset to preset"].on_click(lambda event: self._to_preset())
+        store.param.watch(lambda *events: self._show(), ["can_undo", "can_redo"])
+        store.state.param.watch(lambda *events: self._show(), list(FIELDS))
+        self._show()
+
+    def _to_preset(self) -> None:
+        name = self.preset.chosen
+        if name is None:                        # no preset chosen: the button was disabled
+            return
+        self.store.reset(preset_values(name), source=f"Reset to preset {name!r}")
+
+    def _show(self) -> None:
+        b, name = self.buttons, self.preset.chosen
+        b["Undo"].disabled = not self.store.can_undo
+        b["Redo"].disabled = not self.store.can_redo
+        b["Reset to preset"].disabled = name is None
+        b["Reset to preset"].description = (f"All fields as in {name!r}" if name else
+                                            "Choose a preset first")
+
+    def __panel__(self):
+        return pn.Row(*self.buttons.values(), margin=0, stylesheets=[WRAP_CSS])
 
 
 _COPY_CSS = """
