@@ -19,6 +19,7 @@ import re
 from pathlib import Path
 from urllib.parse import parse_qsl
 
+import numpy as np
 import pytest
 from conftest import wait_until
 
@@ -83,7 +84,13 @@ _READ = r"""() => {
   const status = all.filter(el => el.getAttribute && el.getAttribute('role') === 'status')
     .filter(el => el.getBoundingClientRect().height > 0).map(text);
   const summary = all.filter(el => el.dataset && el.dataset.verdict === 'summary').map(text);
-  return {tables, sliders, inputs, selects, alerts, status, summary, url: location.search};
+  const annotations = {};
+  for (const el of all) {
+    if (el.dataset && el.dataset.annotation && el.getBoundingClientRect().height > 0)
+      annotations[el.dataset.annotation] = text(el);
+  }
+  return {tables, sliders, inputs, selects, alerts, status, summary, annotations,
+          url: location.search};
 }"""
 
 _NUMBER = re.compile(r"[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+−]?\d+)?%?|∞")
@@ -128,6 +135,7 @@ def url_state(search: str) -> tuple[tm.Scenario, str]:
     """The Scenario (fast) and the view of a page's query."""
     q = dict(parse_qsl(search.lstrip("?"), keep_blank_values=True))
     view = q.pop("view", "both")
+    q.pop("annotations", None)             # what only the page shows
     kw = {}
     for k, v in q.items():
         if k in ("reference_path",):
@@ -269,6 +277,41 @@ def gains_mismatches(rows, want: dict, o: str) -> list[str]:
     return bad
 
 
+def annotation_mismatches(shown: dict, comp: Computed, view: str, on: bool) -> list[str]:
+    """The speed plots' annotations in words against fresh simulations: the overshoot and the
+    time of its peak, the ±2 % band, the settling time, the dip, the time of its lowest point
+    and the recovery time (the peak and the low point found in the simulated ω_L)."""
+    bad = []
+    for o in ("fast", "slow"):
+        text = shown.get(o)
+        if not (on and view in ("both", o)):
+            if text is not None:
+                bad.append(f"annotations of {o} shown: {text!r} (annotations "
+                           f"{'on' if on else 'off'}, view {view})")
+            continue
+        if text is None:
+            bad.append(f"annotations of {o} not on the page ({list(shown)})")
+            continue
+        sim, s = comp.sim[o], comp.scen
+        m, t, w = sim.metrics, np.asarray(sim.t), np.asarray(sim.omega_L)
+        n = int(np.argmin(np.isfinite(w))) if not np.isfinite(w).all() else w.size
+        t, w = t[:n], w[:n]                  # a run that diverged: the samples before
+        pre = t < s.disturbance_time
+        sr, sd = np.sign(s.ref_step), np.sign(s.disturbance_step)
+        want = []
+        if m["overshoot"] > 0 and s.ref_step != 0:        # the peak, marked where it is
+            want += [m["overshoot"], t[pre][np.argmax(sr * w[pre])]]
+        if s.ref_step != 0:                               # the band, and when it is entered
+            want += [2.0] + ([m["settling_time"]] if math.isfinite(m["settling_time"]) else [])
+        if m["dip"] > 0 and s.disturbance_step != 0:      # the dip's lowest point, recovery
+            want += [m["dip"], t[~pre][np.argmin(sd * w[~pre])]]
+            want += [m["recovery_time"]] if math.isfinite(m["recovery_time"]) else []
+        why = numbers_differ(text.replace("±2 %", "±2"), want)
+        if why:
+            bad.append(f"annotations of {o}: {why}")
+    return bad
+
+
 def comparison_mismatches(rows, summary, comp: Computed) -> list[str]:
     """Every difference between the rendered comparison (its table and its summary line) and
     the metrics of fresh simulations of the state, compared by the core."""
@@ -363,6 +406,8 @@ def screen_mismatches(page, variants=False, controls=True) -> list[str]:
             else:
                 bad += gains_mismatches(rows, comp.gains(o), o)
     bad += comparison_mismatches(ps["tables"].get("comparison"), ps["summary"], comp)
+    bad += annotation_mismatches(ps["annotations"], comp, view,
+                                 dict(parse_qsl(ps["url"].lstrip("?"))).get("annotations") != "off")
     if variants:
         rows = ps["tables"].get("variants")
         bad += (["variants table not on the page"] if rows is None
@@ -522,6 +567,14 @@ def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
     if not _wait_url(page, "K_s", "1.5"):
         check.record("typing K_s", [f"URL: {_url(page)}"])
     check("typing K_s = 1.5")
+
+    for switch in ("off", "on"):                        # the annotations: shown, hidden, shown
+        radio = page.locator(".bk-btn-group", has=page.get_by_role("button", name="off",
+                                                                   exact=True))
+        radio.get_by_role("button", name=switch, exact=True).click()
+        if not _wait_url(page, "annotations", switch):
+            check.record(f"annotations {switch}", [f"URL: {_url(page)}"])
+        check(f"switching the annotations {switch}")
 
     preset = "Paper R0 = 0.2"                           # a preset: the whole state
     page.locator("select").filter(has_text=preset).first.select_option(preset)

@@ -55,11 +55,11 @@ def _assert_valid(state):
 # =====================================================================================
 # (a) DashboardState mirrors Scenario
 # =====================================================================================
-def test_state_has_one_parameter_per_scenario_field_plus_view(state_mod):
+def test_state_has_one_parameter_per_scenario_field_plus_the_page_keys(state_mod):
     params = [p for p in state_mod.DashboardState.param if p != "name"]
-    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view",))
+    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations"))
     assert state_mod.FIELDS == SCENARIO_FIELDS
-    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view",)
+    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations")
 
 
 def test_state_defaults_are_scenario_defaults(state_mod):
@@ -110,6 +110,7 @@ def _value_strategies():
         else:
             strat[name] = _floats(name)
     strat["view"] = st.sampled_from(["both", "fast", "slow"])
+    strat["annotations"] = st.sampled_from(["on", "off"])
     return st.fixed_dictionaries(strat)
 
 
@@ -119,7 +120,7 @@ def test_to_query_default_holds_every_key_in_order(state_mod):
     assert [k for k, _ in pairs] == list(state_mod.QUERY_KEYS)
     d = dict(pairs)
     assert d["torque_limit"] == "1.2" and d["slow_r"] == "p" and d["anti_windup"] == "false"
-    assert d["view"] == "both"
+    assert d["view"] == "both" and d["annotations"] == "on"
 
 
 def test_special_values_in_query(state_mod):

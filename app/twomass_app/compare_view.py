@@ -15,8 +15,8 @@ from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .layout import FLOW_CSS, PLOTS_FIRST_CSS, touch
-from .tables import (comparison_html, comparison_summary, gains_html, gains_rows,
-                     table_pane)
+from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
+                     gains_rows, table_pane)
 
 SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
 
@@ -93,6 +93,9 @@ class ObserverColumn(pn.viewable.Viewer):
         self.tabs = guarded_tabs(pn.Tabs(*[(name, self.boxes[g]) for name, g in
                                            zip(SUB_TABS, GROUPS)], sizing_mode="stretch_width"),
                                  store, f"Tabs of the {observer} observer")
+        # the speed plot's annotations in words, below it (shown while they are on)
+        self.caption = table_pane(name=f"annotations_{observer}",
+                                  visible=store.state.annotations == "on")
         self._pending = set(GROUPS)         # groups whose data is not sent yet
         self.ready = False                  # the time responses are not in the page yet
         self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
@@ -114,7 +117,11 @@ class ObserverColumn(pn.viewable.Viewer):
         """Put a group's figures into its tab (built on first show: a small first document)."""
         box = self.boxes[group]
         if not box.objects:
-            box.objects = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
+            self.figs.show_annotations = self.store.state.annotations == "on"
+            parts = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
+            if group == "time":                 # legend, speeds, the annotations' words, ...
+                parts.insert(2, self.caption)
+            box.objects = parts
 
     def new_results(self) -> None:
         """All data are out of date: send what is on screen."""
@@ -133,6 +140,15 @@ class ObserverColumn(pn.viewable.Viewer):
         if groups:
             self.figs.update(res, groups)
             self._pending -= groups
+        if "time" in groups and self.observer in res.annotations:
+            self.caption.object = annotation_html(self.observer, res.annotations[self.observer])
+
+    def annotate(self) -> None:
+        """The annotations switched on or off (nothing is recomputed)."""
+        on = self.store.state.annotations == "on"
+        with pn.io.hold():
+            self.caption.visible = on
+            self.figs.annotate(on)
 
     def __panel__(self):
         return self.layout
@@ -155,6 +171,8 @@ class CompareView(pn.viewable.Viewer):
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
         store.state.param.watch(self._on_view, "view")
+        store.state.param.watch(lambda event: [c.annotate() for c in self.columns.values()],
+                                "annotations")
         if store.results is not None:
             self._on_results()
 

@@ -32,6 +32,7 @@ class Results:
     notes: dict = field(default_factory=dict)      # observer -> text about the plots
     comparison: tuple = ()                         # twomass.MetricVerdict per compared metric
     reasons: dict = field(default_factory=dict)    # observer (+ "_load") -> why (the theory)
+    annotations: dict = field(default_factory=dict)  # observer -> annotate(): where the metrics are
 
 
 def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
@@ -171,11 +172,50 @@ def compute_scenarios(scen: dict) -> Results:
         res.verdict[o] = (f"{kind} {'stable' if stable_lin else 'UNSTABLE'} "
                           f"(max Re = {worst:.3g}); nonlinear simulation {nl}")
         max_re[o] = worst
+        res.annotations[o] = annotate(sim)
         res.reasons[o] = reason(o, design, base.inertia_ratio)
         res.reasons[o + "_load"] = reason(o, design, base.inertia_ratio, load=True)
     res.comparison = tm.compare_observers(res.metrics["fast"], res.metrics["slow"],
                                           max_re["fast"], max_re["slow"])
     return res
+
+
+def annotate(sim) -> dict:
+    """Where a simulation's metrics are on its speed plot (the definitions of
+    ``twomass.compute_metrics``): the overshoot's peak, the ±2 % band and the settling time,
+    the load dip's lowest point and the recovery time.
+
+    Parameters
+    ----------
+    sim : twomass.SimResult
+
+    Returns
+    -------
+    dict
+        ``overshoot``, ``settling_time``, ``dip``, ``recovery_time`` (the metrics), ``band``
+        (low, high; rad/s), ``peak`` and ``dip_at`` ((t, ω_L) or None), ``settled_at`` and
+        ``recovered_at`` (s, or None when never), ``load_time`` (s).
+    """
+    s, m = sim.scenario, sim.metrics
+    t, w = np.asarray(sim.t, dtype=float), np.asarray(sim.omega_L, dtype=float)
+    ok = np.isfinite(w)
+    n = int(np.argmin(ok)) if not ok.all() else t.size     # the valid prefix
+    pre = int(np.searchsorted(t[:n], s.disturbance_time, side="left"))
+    ref, band = s.ref_step, 0.02 * abs(s.ref_step)
+    out = {k: m[k] for k in ("overshoot", "settling_time", "dip", "recovery_time")}
+    out.update(band=(ref - band, ref + band), load_time=s.disturbance_time, peak=None,
+               dip_at=None, settled_at=None, recovered_at=None)
+    if ref != 0 and pre > 0 and m["overshoot"] > 0:
+        i = int(np.argmax(np.sign(ref) * w[:pre]))
+        out["peak"] = (float(t[i]), float(w[i]))
+    if math.isfinite(m["settling_time"]) and ref != 0:
+        out["settled_at"] = m["settling_time"]
+    if s.disturbance_step != 0 and pre < n and m["dip"] > 0:
+        j = pre + int(np.argmin(np.sign(s.disturbance_step) * w[pre:n]))
+        out["dip_at"] = (float(t[j]), float(w[j]))
+    if math.isfinite(m["recovery_time"]) and m["dip"] > 0:
+        out["recovered_at"] = s.disturbance_time + m["recovery_time"]
+    return out
 
 
 #: Below this nominal inertia ratio the load-step rejection and the vibration suppression of

@@ -397,6 +397,7 @@ class ControlsView(pn.viewable.Viewer):
         c["reference_path"] = plain(store, "reference_path",
                                     options={"PI": "pi", "I-P (no PI zero)": "ip"})
         c["view"] = plain(store, "view")
+        c["annotations"] = plain(store, "annotations")
         self.items = c
         for w in self.widgets():
             touch(w)                   # 40 px touch targets on a phone
@@ -422,7 +423,9 @@ class ControlsView(pn.viewable.Viewer):
                                       pn.Row(c["J_total"], c["K_s"])],
             "Nonlinearities": [c["backlash"], c["torque_limit"]],
             "Test signals": [c["ref_step"], c["disturbance_step"], c["disturbance_time"],
-                             c["t_end"]],
+                             c["t_end"], pn.pane.Markdown("Annotations on the speed plots",
+                                                          margin=(5, 10, 0, 10)),
+                             c["annotations"]],
             "Observers": [c["fast_cutoff_ratio"], c["slow_r"], c["anti_windup"],
                           c["sample_time"]],
             "Design variants": [pn.Row(c["gamma1"], c["gamma2"], c["gamma3"]), c["fast_H"],

@@ -5,8 +5,8 @@ import html
 import math
 
 import numpy as np
-from bokeh.models import (CDSView, ColumnDataSource, DataRange1d, GlyphRenderer, HoverTool, Line,
-                          Range1d, Span)
+from bokeh.models import (BoxAnnotation, CDSView, ColumnDataSource, DataRange1d, GlyphRenderer,
+                          HoverTool, Line, Range1d, Span)
 from bokeh.plotting import figure
 
 COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
@@ -115,7 +115,10 @@ class ObserverFigures:
         self.cdm = {k: ColumnDataSource(name=f"cdm_{k}_{o}", data={"i": [], k[0]: []} if k[0] == "a"
                                         else {"i": [], "g": [], "gs": []})
                     for k in ("a_nominal", "a_real", "g_nominal", "g_real")}
-        self.marks, self.limits = [], []
+        self.annotated = ColumnDataSource(name=f"annotations_{o}",
+                                          data={"x": [], "y": [], "marker": []})
+        self.marks, self.limits, self.annotation_marks = [], [], {}
+        self.show_annotations = True
         self._figs: dict[str, list] = {}
         self._views: dict[int, CDSView] = {}      # id(source) -> the view its lines share
         self._res = None
@@ -209,6 +212,7 @@ class ObserverFigures:
                   for col, name, c, dash, width in lines]
             _hover(f, rs, "t", "t")
         _legend(speed)
+        self._annotations(speed)
         self.limits = [Span(location=v, dimension="width", line_color="red", line_dash="dashed",
                             line_alpha=0.7) for v in (1.2, -1.2)]
         for s in self.limits:
@@ -216,6 +220,43 @@ class ObserverFigures:
         torque.xaxis.axis_label = "t (s); red dashed: torque limit"
         _legend(torque)
         return [speed, torque]
+
+    def _annotations(self, speed) -> None:
+        """Where the metrics are (``compute.annotate``): the ±2 % band, the settling and the
+        recovery times, the overshoot's peak (▽) and the load dip's lowest point (△)."""
+        a = self.annotation_marks
+        a["band"] = BoxAnnotation(bottom=0.98, top=1.02, fill_color=COLORS["ref"],
+                                  fill_alpha=0.12, line_alpha=0, name="settle_band")
+        a["settled"] = Span(location=0, dimension="height", line_color=COLORS["ref"],
+                            line_dash="dotdash", line_width=1.5, name="settled_at")
+        a["recovered"] = Span(location=0, dimension="height", line_color=COLORS["M"],
+                              line_dash="dotdash", line_width=1.5, name="recovered_at")
+        for m in a.values():
+            speed.add_layout(m)
+        a["points"] = speed.scatter("x", "y", source=self.annotated, marker="marker", size=11,
+                                    line_color="black", fill_alpha=0, line_width=1.5)
+
+    def _show_annotations(self, res) -> None:
+        """Place (or hide) the annotations of the speed plot."""
+        ann = res.annotations.get(self.observer) if res is not None else None
+        if not self.annotation_marks or ann is None:
+            return
+        a, on = self.annotation_marks, self.show_annotations
+        lo, hi = ann["band"]
+        a["band"].update(bottom=lo, top=hi, visible=on and lo < hi)
+        for key, at in (("settled", ann["settled_at"]), ("recovered", ann["recovered_at"])):
+            a[key].visible = on and at is not None
+            if at is not None:
+                a[key].location = at
+        points = [(p, m) for p, m in ((ann["peak"], "inverted_triangle"),
+                                      (ann["dip_at"], "triangle")) if p is not None and on]
+        self.annotated.data = {"x": [p[0] for p, _ in points], "y": [p[1] for p, _ in points],
+                               "marker": [m for _, m in points]}
+
+    def annotate(self, on: bool) -> None:
+        """Annotations on or off (call inside ``pn.io.hold()``)."""
+        self.show_annotations = bool(on)
+        self._show_annotations(self._res)
 
     def _build_cdm(self):
         # coefficient diagram (Manabe): a_i / a_0 and γ_i, γ_i* on one log axis, i falling
@@ -263,6 +304,7 @@ class ObserverFigures:
     def _marks(self, res, group):
         """Torque-limit and ω_a / ω_r marks of a built group."""
         if group == "time" and self.built("time"):
+            self._show_annotations(res)
             lim = res.marks["torque_limit"]
             for span, sign in zip(self.limits, (1, -1)):
                 span.visible = math.isfinite(lim)

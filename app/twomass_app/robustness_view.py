@@ -21,7 +21,7 @@ from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .jobs import MAPS, Busy, MapJob
 from .layout import FLOW_CSS, WRAP_CSS, touch
-from .state import FIELDS, same, value_text
+from .state import FIELDS, PAGE_KEYS, same, value_text
 
 OBSERVERS = ("fast", "slow")
 AXES = {"err_JL": "load inertia error", "err_JM": "motor inertia error",
@@ -318,7 +318,7 @@ class RobustnessView(pn.viewable.Viewer):
             out.append(f"{len(self.map.error)} cells per axis (now {self.n.value})")
         now = self.state.values()
         for name in now:
-            if name in ("inertia_ratio", axis, "view"):
+            if name in ("inertia_ratio", axis, *PAGE_KEYS):
                 continue
             was = getattr(self._base, name)
             if not same(was, now[name]):

@@ -19,10 +19,14 @@ import twomass as tm
 from twomass.scenario import BOUNDS
 
 VIEWS = ("both", "fast", "slow")
+#: The time responses' annotations (the metrics marked on the speed plots): shown or not.
+ANNOTATIONS = ("on", "off")
 _DEFAULT = tm.Scenario()
-#: Query keys, in URL order: the Scenario fields (minus observer) and the view.
+#: Query keys, in URL order: the Scenario fields (minus observer), then what only the page
+#: shows (:data:`PAGE_KEYS`: the view, the annotations).
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
-QUERY_KEYS = FIELDS + ("view",)
+PAGE_KEYS = ("view", "annotations")
+QUERY_KEYS = FIELDS + PAGE_KEYS
 MAX_NOTICE_VALUE = 40
 #: Longest number text a link may hold (a float needs at most ~25 characters).
 MAX_NUMBER_TEXT = 40
@@ -38,7 +42,7 @@ _NUMBER = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|inf|infinity|nan)",
 #: and the CLI (up to twomass.simulate.MAX_STEPS); a state that needs more has a shorter t_end.
 MAX_RUN_STEPS = 100_000
 #: The text fields and their choices (the view and the Scenario's).
-_CHOICES = {"view": VIEWS, **tm.scenario.CHOICES}
+_CHOICES = {"view": VIEWS, "annotations": ANNOTATIONS, **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
 
@@ -72,7 +76,8 @@ def _number(name, label, doc, soft=None, step=None, **params):
 
 
 class DashboardState(param.Parameterized):
-    """Every input of the dashboard (mirrors twomass.Scenario 1:1, plus the view)."""
+    """Every input of the dashboard (mirrors twomass.Scenario 1:1, plus the view and the
+    annotations)."""
 
     inertia_ratio = _number("inertia_ratio", "Inertia ratio R0 = J_L/J_M", "eq. (5)")
     J_total = _number("J_total", "J_M + J_L", "total inertia (eq. 1)")
@@ -110,6 +115,8 @@ class DashboardState(param.Parameterized):
                                     label="Reference path",
                                     doc="pi: e = ω_ref − ω_M into Kp and KI; ip: ω_ref into KI only")
     view = param.Selector(default="both", objects=list(VIEWS), label="Show")
+    annotations = param.Selector(default="on", objects=list(ANNOTATIONS), label="Annotations",
+                                 doc="The metrics marked on the speed plots")
 
     def scenario(self, observer: str = "fast") -> tm.Scenario:
         """The twomass.Scenario of this state for one observer (may raise ValueError)."""

@@ -28,7 +28,7 @@ import param
 
 from .compute import Results, compute_scenarios, scenarios, variants_of
 from .jobs import Latest
-from .state import FIELDS, DashboardState, parse_query, run_steps, same, settle
+from .state import FIELDS, PAGE_KEYS, DashboardState, parse_query, run_steps, same, settle
 
 log = logging.getLogger("twomass.app")
 
@@ -104,7 +104,7 @@ class Store(param.Parameterized):
         Parameters
         ----------
         values : dict
-            Field (or ``view``) -> value, each valid on its own (:func:`state.parse_query`,
+            Field (or a page key: ``view``, ``annotations``) -> value, each valid on its own (:func:`state.parse_query`,
             :func:`exports.params_from_json`, :func:`state.check_value`); fields not given
             keep their values.
         notices : sequence of str
@@ -124,11 +124,12 @@ class Store(param.Parameterized):
         settled, refused = settle({**current, **given}, current, source)
         notices = [n if n.startswith(source) else f"{source}: {n}" for n in notices] + refused
         changed = {k: v for k, v in settled.items() if not same(v, current[k])}
-        if "view" in values and values["view"] != self.state.view:
-            changed["view"] = values["view"]
+        for key in PAGE_KEYS:                     # what only the page shows: nothing to settle
+            if key in values and values[key] != getattr(self.state, key):
+                changed[key] = values[key]
         with pn.io.hold():
             self._set(changed)
-            if changed.keys() - {"view"} or notices:  # a no-op (a value sent back) keeps them
+            if changed.keys() - set(PAGE_KEYS) or notices:  # (a value sent back: keep them)
                 self._accept(notices)
         return notices
 

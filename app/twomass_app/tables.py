@@ -185,6 +185,28 @@ def comparison_html(comparison, reasons: dict) -> str:
                               "real loops above; ties within 2 %)", min_width=640)
 
 
+# -- the speed plots' annotations ---------------------------------------------------------------
+def annotation_html(observer: str, ann: dict) -> str:
+    """What the speed plot's marks say, in words (``compute.annotate``; its numbers are the
+    metrics): ``<p data-annotation="<observer>">``."""
+    parts = []
+    if ann["peak"] is not None:
+        parts.append(f"▽ overshoot {ann['overshoot']:.1%} at t = {ann['peak'][0]:.3g} s")
+    lo, hi = ann["band"]
+    if lo < hi:
+        parts.append("green band: ±2 % of the reference; "
+                     + (f"inside it for good from {ann['settling_time']:.3g} s (green line)"
+                        if ann["settled_at"] is not None else "never settles inside it"))
+    if ann["dip_at"] is not None:
+        parts.append(f"△ load dip {ann['dip']:.3g} rad/s at t = {ann['dip_at'][0]:.3g} s")
+        parts.append(f"back in the band {ann['recovery_time']:.3g} s after the load step "
+                     "(orange line)" if ann["recovered_at"] is not None else
+                     "never back in the band after the load step")
+    text = " · ".join(html.escape(p) for p in parts) or "nothing to mark"
+    return (f'<p data-annotation="{html.escape(observer)}" class="tm-annot" '
+            f'style="font-size:8pt;margin:0 0 0 50px">{text}</p>')
+
+
 # -- variants ---------------------------------------------------------------------------------
 def variants_html(data: dict, metrics) -> str:
     """The Variants table: one row per variant, per observer one column per metric.
