@@ -198,59 +198,58 @@ TABS = {"Frequency responses": ["freq_fast", "freq_slow"],
         "Export / import": "Load parameters"}
 
 
+def _first_opening(browser, url, tab, shown, sources=None) -> float:
+    """Click -> shown and painted (s) of ``tab`` on a fresh page left alone for
+    :data:`IDLE_BEFORE_TAB_MS` after its build (and ``sources``' data) were done. ``shown``:
+    named sources with data, a text shown, or a callable waiting on the page itself."""
+    page = browser.new_page(viewport={"width": 1500, "height": 1200})
+    page.goto(url)
+    if sources:
+        _loaded(page, sources)
+    else:
+        page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
+    # a user who opens a tab a few seconds after the page loaded
+    page.wait_for_timeout(IDLE_BEFORE_TAB_MS)
+    page.evaluate(_PAINTED)
+    el = page.locator(".bk-tab", has_text=tab).first.element_handle()
+    t0 = time.perf_counter()
+    el.evaluate("e => e.click()")
+    if callable(shown):
+        shown(page)
+    elif isinstance(shown, list):
+        page.wait_for_function(_HAS_DATA, arg=shown, timeout=60000, polling="raf")
+    else:
+        page.get_by_text(shown).first.wait_for(state="visible", timeout=60000)
+    page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
+    page.evaluate(_PAINTED)
+    elapsed = time.perf_counter() - t0
+    page.close()
+    return elapsed
+
+
+def _variants_table(page):
+    page.wait_for_function("() => { " + _FIND + " const f = find('table:variants');"
+                           " return !!f; }", timeout=60000, polling="raf")
+
+
 def tab_openings(browser, url):
     """Per tab: click -> shown and painted (s), on a fresh page whose background build is done;
     and the Variants table's click -> filled."""
-    out = {}
-    for name, shown in list(TABS.items()) + [("Variants table", None)]:
-        page = browser.new_page(viewport={"width": 1500, "height": 1200})
-        page.goto(url)
-        _loaded(page, APP_SOURCES)
-        # a user who opens a tab a few seconds after the page loaded
-        page.wait_for_timeout(IDLE_BEFORE_TAB_MS)
-        page.evaluate(_PAINTED)
-        tab = "Variants" if name == "Variants table" else name
-        el = page.locator(".bk-tab", has_text=tab).first.element_handle()
-        t0 = time.perf_counter()
-        el.evaluate("e => e.click()")
-        if name == "Variants table":
-            page.wait_for_function("() => { " + _FIND + " const f = find('table:variants');"
-                                   " return !!f; }", timeout=60000, polling="raf")
-        elif isinstance(shown, list):
-            page.wait_for_function(_HAS_DATA, arg=shown, timeout=60000, polling="raf")
-        else:
-            page.get_by_text(shown).first.wait_for(state="visible", timeout=60000)
-        page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
-        page.evaluate(_PAINTED)
-        out[name] = time.perf_counter() - t0
-        page.close()
+    out = {name: _first_opening(browser, url, name, shown, APP_SOURCES)
+           for name, shown in TABS.items()}
+    out["Variants table"] = _first_opening(browser, url, "Variants", _variants_table,
+                                           APP_SOURCES)
     return out
 
 
 def tab_floor(browser, openings=6):
     """Median first opening (s) of a tab of 1, 3 and 6 bare figures (``tab_floor_app.py``; the
     dashboard's Frequency tab has six), each on a fresh page whose build is done."""
-    out = {}
     with serve(ROOT / "benchmarks" / "tab_floor_app.py", "tab_floor_app") as url:
-        for query in ("?n=1", "?n=3", "?n=6", "?n=6&mode=grid"):
-            times = []
-            for _ in range(openings):
-                page = browser.new_page(viewport={"width": 1500, "height": 1200})
-                page.goto(url + query)
-                page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
-                page.wait_for_timeout(IDLE_BEFORE_TAB_MS)
-                page.evaluate(_PAINTED)
-                el = page.locator(".bk-tab", has_text="Frequency").first.element_handle()
-                t0 = time.perf_counter()
-                el.evaluate("e => e.click()")
-                page.wait_for_function(_HAS_DATA, arg=["freq_fast"], timeout=60000,
-                                       polling="raf")
-                page.wait_for_function(_FINISHED, timeout=60000, polling="raf")
-                page.evaluate(_PAINTED)
-                times.append(time.perf_counter() - t0)
-                page.close()
-            out[query] = statistics.median(times[1:])
-    return out
+        return {query: statistics.median([
+            _first_opening(browser, url + query, "Frequency", ["freq_fast"])
+            for _ in range(openings)][1:])
+            for query in ("?n=1", "?n=3", "?n=6", "?n=6&mode=grid")}
 
 
 def compare(app: Path, baseline: Path, rounds: int, changes: int) -> None:

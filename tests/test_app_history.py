@@ -11,6 +11,7 @@ import pytest
 from conftest import wait_until
 
 import twomass as tm
+from test_app_screen import page  # noqa: F401 - the screen tests' page (1366x768, errors kept)
 from twomass_app import store as store_mod
 from twomass_app.state import FIELDS
 from twomass_app.store import Store
@@ -103,12 +104,19 @@ def test_a_click_on_a_disabled_button_changes_nothing_and_says_so():
     for name in ("Undo", "Redo"):
         history.buttons[name].clicks += 1               # as a crafted click would arrive
         assert _fields(s) == before and s.notices[0].startswith(f"{name}: there is no")
+    s = Store(query="err_JL=0.4")                       # a custom state: no preset chosen
+    history = HistoryView(s, PresetView(s))
+    assert history.preset.chosen is None and history.buttons["Reset to preset"].disabled
+    before = _fields(s)
+    history.buttons["Reset to preset"].clicks += 1
+    assert _fields(s) == before
+    assert s.notices == ["Reset to preset: no preset was chosen: nothing was changed"]
 
 
 # -- in the browser -------------------------------------------------------------------------
 @pytest.mark.browser
 @pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
-def test_keys_and_buttons_undo_redo_and_reset_what_the_screen_shows(page):
+def test_keys_and_buttons_undo_redo_and_reset_what_the_screen_shows(page):  # noqa: F811
     from test_app_screen import _open, _press, _url, screen_mismatches, wait_settled
 
     def r0():
@@ -148,19 +156,3 @@ def test_keys_and_buttons_undo_redo_and_reset_what_the_screen_shows(page):
     page.keyboard.press("Control+z")
     settled(two)
     assert page.errors == []
-
-
-@pytest.fixture
-def page(app_server, browser):
-    from test_app_screen import TIMEOUT_S
-
-    ctx = browser.new_context(viewport={"width": 1366, "height": 768})
-    ctx.set_default_timeout(TIMEOUT_S * 1000)
-    p = ctx.new_page()
-    p.base = app_server[0]
-    p.errors = []
-    p.on("pageerror", lambda e: p.errors.append(str(e)))
-    try:
-        yield p
-    finally:
-        ctx.close()

@@ -96,6 +96,7 @@ class ObserverColumn(pn.viewable.Viewer):
         # the speed plot's annotations in words, below it (shown while they are on)
         self.caption = table_pane(name=f"annotations_{observer}",
                                   visible=store.state.annotations == "on")
+        self.figs.show_annotations = store.state.annotations == "on"   # then by annotate()
         self._pending = set(GROUPS)         # groups whose data is not sent yet
         self.ready = False                  # the time responses are not in the page yet
         self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
@@ -117,7 +118,6 @@ class ObserverColumn(pn.viewable.Viewer):
         """Put a group's figures into its tab (built on first show: a small first document)."""
         box = self.boxes[group]
         if not box.objects:
-            self.figs.show_annotations = self.store.state.annotations == "on"
             parts = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
             if group == "time":                 # legend, speeds, the annotations' words, ...
                 parts.insert(2, self.caption)
@@ -171,8 +171,7 @@ class CompareView(pn.viewable.Viewer):
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
         store.state.param.watch(self._on_view, "view")
-        store.state.param.watch(lambda event: [c.annotate() for c in self.columns.values()],
-                                "annotations")
+        store.state.param.watch(self._on_annotations, "annotations")
         if store.results is not None:
             self._on_results()
 
@@ -198,6 +197,10 @@ class CompareView(pn.viewable.Viewer):
                 if column.tabs.active != event.new:   # (param.trigger fires even an equal value)
                     column.tabs.active = event.new
                 column.push()
+
+    def _on_annotations(self, *events) -> None:
+        for column in self.columns.values():
+            column.annotate()
 
     def _on_view(self, *events) -> None:
         with pn.io.hold():

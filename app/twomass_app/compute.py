@@ -194,7 +194,7 @@ def annotate(sim) -> dict:
     dict
         ``overshoot``, ``settling_time``, ``dip``, ``recovery_time`` (the metrics), ``band``
         (low, high; rad/s), ``peak`` and ``dip_at`` ((t, ω_L) or None), ``settled_at`` and
-        ``recovered_at`` (s, or None when never), ``load_time`` (s).
+        ``recovered_at`` (s, or None when never).
     """
     s, m = sim.scenario, sim.metrics
     t, w = np.asarray(sim.t, dtype=float), np.asarray(sim.omega_L, dtype=float)
@@ -203,8 +203,8 @@ def annotate(sim) -> dict:
     pre = int(np.searchsorted(t[:n], s.disturbance_time, side="left"))
     ref, band = s.ref_step, 0.02 * abs(s.ref_step)
     out = {k: m[k] for k in ("overshoot", "settling_time", "dip", "recovery_time")}
-    out.update(band=(ref - band, ref + band), load_time=s.disturbance_time, peak=None,
-               dip_at=None, settled_at=None, recovered_at=None)
+    out.update(band=(ref - band, ref + band), peak=None, dip_at=None, settled_at=None,
+               recovered_at=None)
     if ref != 0 and pre > 0 and m["overshoot"] > 0:
         i = int(np.argmax(np.sign(ref) * w[:pre]))
         out["peak"] = (float(t[i]), float(w[i]))

@@ -233,8 +233,8 @@ class ObserverFigures:
                               line_dash="dotdash", line_width=1.5, name="recovered_at")
         for m in a.values():
             speed.add_layout(m)
-        a["points"] = speed.scatter("x", "y", source=self.annotated, marker="marker", size=11,
-                                    line_color="black", fill_alpha=0, line_width=1.5)
+        speed.scatter("x", "y", source=self.annotated, marker="marker", size=11,
+                      line_color="black", fill_alpha=0, line_width=1.5)
 
     def _show_annotations(self, res) -> None:
         """Place (or hide) the annotations of the speed plot."""

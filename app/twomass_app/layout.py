@@ -5,7 +5,9 @@ for every screen, and narrow screens get it re-flowed by CSS in the layouts' own
 (``stylesheets=``: media queries, public Panel API):
 
 - :data:`FLOW_CSS` on a row turns it into a column below :data:`NARROW_PX` (the controls above
-  the tabs; the two observer columns one above the other; the header's items wrapped);
+  the tabs; the two observer columns one above the other; the two robustness maps);
+- :data:`WRAP_CSS` lets a row's items wrap there (the map's choices, the export buttons, the
+  history buttons); :data:`HEADER_CSS` lets the header wrap on any screen too narrow for it;
 - :data:`FILL_CSS` on a fixed-width column makes it the screen's width there;
 - :data:`TOUCH_CSS` (:func:`touch`) gives every control a touch target of 40 px there, and
   :data:`PLOTS_FIRST_CSS` puts an observer's plots above its gains table;
@@ -30,7 +32,7 @@ FLOW_CSS = f"""{_NARROW} {{
           width: 100% !important; }}
   :host > * {{ flex: 0 0 auto !important; width: auto !important; max-width: 100% !important; }}
 }}"""
-#: A row whose items wrap onto more lines on a narrow screen (the page's header).
+#: A row whose items wrap onto more lines on a narrow screen.
 WRAP_CSS = f"""{_NARROW} {{
   :host {{ flex-wrap: wrap !important; }}
 }}"""
@@ -61,8 +63,8 @@ TOUCH_CSS = f"""{_NARROW} {{
                       bottom: -14px; width: auto; height: auto; }}
 }}"""
 #: A column whose first child (an observer's gains table; the first ``div`` of its shadow root,
-#: after the ``style`` elements) goes below the rest (its plots) on
-#: a narrow screen: the plots are what a phone shows first.
+#: after the ``style`` elements) goes below the rest (its plots) on a narrow screen: the plots
+#: are what a phone shows first.
 PLOTS_FIRST_CSS = f"""{_NARROW} {{
   :host > div:first-of-type {{ order: 1; }}
 }}"""

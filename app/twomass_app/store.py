@@ -104,9 +104,9 @@ class Store(param.Parameterized):
         Parameters
         ----------
         values : dict
-            Field (or a page key: ``view``, ``annotations``) -> value, each valid on its own (:func:`state.parse_query`,
-            :func:`exports.params_from_json`, :func:`state.check_value`); fields not given
-            keep their values.
+            Field (or a page key: ``view``, ``annotations``) -> value, each valid on its own
+            (:func:`state.parse_query`, :func:`exports.params_from_json`,
+            :func:`state.check_value`); fields not given keep their values.
         notices : sequence of str
             What the caller could not use (already prefixed with ``source``, or not: see
             ``source``).

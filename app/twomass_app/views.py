@@ -203,7 +203,8 @@ class HistoryView(pn.viewable.Viewer):
 
     def _to_preset(self) -> None:
         name = self.preset.chosen
-        if name is None:                        # no preset chosen: the button was disabled
+        if name is None:                        # a click the disabled button should not send
+            self.store.refuse("Reset to preset", "no preset was chosen: nothing was changed")
             return
         self.store.reset(preset_values(name), source=f"Reset to preset {name!r}")
 
