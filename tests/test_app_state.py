@@ -171,6 +171,8 @@ BAD_CASES = [
     ("view=<script>alert(1)</script>&err_JL=0.3", ["view"], dict(view="both", err_JL=0.3)),
     ("<script>alert(1)</script>=1&err_JL=0.3", ["unknown key"], dict(err_JL=0.3)),
     ("anti_windup=maybe&err_JL=0.3", ["anti_windup"], dict(anti_windup=False, err_JL=0.3)),
+    ("annotations=maybe&err_JL=0.3", ["annotations", "on, off"],
+     dict(annotations="on", err_JL=0.3)),
     ("slow_r=abc&err_JL=0.3", ["slow_r"], dict(slow_r=None, err_JL=0.3)),
     # the page's bounds are Scenario's (1e-6 .. 1e6, or off): clamped like every other field
     ("torque_limit=2e6&err_JL=0.3", ["torque_limit", "1e+06"], dict(torque_limit=1e6, err_JL=0.3)),
@@ -195,6 +197,7 @@ GOOD_CASES = [
     ("backlash=0.5&ref_step=50&t_end=600&disturbance_time=500",     # outside the sliders' ranges
      dict(backlash=0.5, ref_step=50.0, t_end=600.0, disturbance_time=500.0)),
     ("anti_windup=true&view=slow", dict(anti_windup=True, view="slow")),
+    ("annotations=off&err_JL=0.3", dict(annotations="off", err_JL=0.3)),
     ("t_end=20&disturbance_time=10", dict(t_end=20.0, disturbance_time=10.0)),
     ("inertia_ratio=0.2&err_JL=-0.3&backlash=0.02&torque_limit=off&view=both",
      dict(inertia_ratio=0.2, err_JL=-0.3, backlash=0.02, torque_limit=math.inf, view="both")),
