@@ -34,3 +34,8 @@ __all__ += ["robustness_map", "RobustnessMap", "sampled_loop", "SampledLoop", "s
 from .compare import MetricVerdict, compare_observers  # noqa: E402
 
 __all__ += ["compare_observers", "MetricVerdict"]
+
+from . import stability  # noqa: E402
+from .stability import LoopStability, loop_stability, torque_shortfall  # noqa: E402
+
+__all__ += ["stability", "loop_stability", "LoopStability", "torque_shortfall"]

@@ -269,15 +269,15 @@ class ClosedLoop:
                 out[name] = np.polyval(num, s) / np.polyval(den, s)
         return out
 
-    def margins(self) -> Margins:
-        """Gain and phase margins of the open speed loop, from polynomial roots.
+    def crossovers(self) -> tuple[np.ndarray, np.ndarray]:
+        """Gain and phase crossover frequencies of the open speed loop, from polynomial roots.
 
         Returns
         -------
-        Margins
-            Computed exactly: gain crossovers are the positive real roots of
-            |N(jω)|^2 - |D(jω)|^2, phase crossovers those of Im N(jω) D(-jω)
-            with Re L(jω) < 0.
+        gain, phase : numpy.ndarray
+            Increasing frequencies (rad/s) > 0: the gain crossovers are the positive real roots
+            of |N(jω)|^2 - |D(jω)|^2 (|L| = 1), the phase crossovers those of Im N(jω) D(-jω)
+            where L(jω) is finite, non-zero and Re L < 0 (L = -|L|: on the -180° line).
         """
         N, D = self.polynomials["open_loop"]
         NN, DD = _mul(N, _reflect(N)), _mul(D, _reflect(D))
@@ -286,25 +286,71 @@ class ClosedLoop:
         n = len(cross) - 1
         imag = _trim(cross * np.real(1j ** (n - np.arange(n + 1) - 1)))
         w_pc = _positive_real_roots(imag)
-        pm, w_pm = math.inf, math.nan
-        if w_gc.size:
-            L = np.polyval(N, 1j * w_gc) / np.polyval(D, 1j * w_gc)
-            margins = np.degrees(np.angle(L)) + 180.0
-            margins = (margins + 180.0) % 360.0 - 180.0
-            k = int(np.argmin(np.abs(margins)))
-            pm, w_pm = float(margins[k]), float(w_gc[k])
-        gm, w_gm = math.inf, math.nan
         if w_pc.size:
             Nv, Dv = np.polyval(N, 1j * w_pc), np.polyval(D, 1j * w_pc)
             scale = np.sqrt(np.abs(Nv) ** 2 + np.abs(Dv) ** 2)
             ok = (np.abs(Dv) > 1e-9 * scale) & (np.abs(Nv) > 1e-9 * scale)  # not a pole or zero of L
-            L = Nv[ok] / Dv[ok]
-            neg = L.real < 0
-            if np.any(neg):
-                gms = 1.0 / np.abs(L[neg])
-                k = int(np.argmin(np.abs(np.log(gms))))
-                gm, w_gm = float(gms[k]), float(w_pc[ok][neg][k])
-        return Margins(gm, pm, w_gm, w_pm)
+            w_pc = w_pc[ok][(Nv[ok] / Dv[ok]).real < 0]
+        return w_gc, w_pc
+
+    def margins(self) -> Margins:
+        """Gain and phase margins of the open speed loop, from polynomial roots.
+
+        Returns
+        -------
+        Margins
+            Computed exactly at the crossovers of :meth:`crossovers`. For the whole range
+            of loop gain that keeps the loop stable (both margins of a conditionally stable
+            loop) see :func:`twomass.stability.loop_stability`.
+        """
+        return _margins(self.crossovers(), self._open_loop_at)
+
+    def _open_loop_at(self, w):
+        N, D = self.polynomials["open_loop"]
+        return np.polyval(N, 1j * w) / np.polyval(D, 1j * w)
+
+    @property
+    def open_loop_poles(self) -> np.ndarray:
+        """Poles of the open speed loop L (rad/s), sorted by real part (the PI's and the
+        plant's integrators are at 0)."""
+        p = np.roots(self.polynomials["open_loop"][1])
+        return p[np.argsort(p.real, kind="stable")]
+
+    def poles_with_gain(self, k: float) -> np.ndarray:
+        """Closed-loop poles with the open loop scaled by a gain factor.
+
+        Parameters
+        ----------
+        k : float
+            Factor on the open loop L = N/D (1: the loop as designed).
+
+        Returns
+        -------
+        numpy.ndarray
+            The roots of D + k N (rad/s), sorted by real part; ``k = 1`` gives :attr:`poles`.
+        """
+        N, D = self.polynomials["open_loop"]
+        p = np.roots(_add(D, k * N))
+        return p[np.argsort(p.real, kind="stable")]
+
+
+def _margins(crossovers, L) -> Margins:
+    """The margins closest to instability at the crossovers ``(gain, phase)`` of ``L(ω)``:
+    the phase margin with the smallest |value| and the gain margin closest to 1 on a log
+    scale (shared by the continuous and the sampled loop)."""
+    w_gc, w_pc = crossovers
+    pm, w_pm = math.inf, math.nan
+    if len(w_gc):
+        margins = np.degrees(np.angle(L(np.asarray(w_gc)))) + 180.0
+        margins = (margins + 180.0) % 360.0 - 180.0
+        k = int(np.argmin(np.abs(margins)))
+        pm, w_pm = float(margins[k]), float(w_gc[k])
+    gm, w_gm = math.inf, math.nan
+    if len(w_pc):
+        gms = 1.0 / np.abs(L(np.asarray(w_pc)))
+        k = int(np.argmin(np.abs(np.log(gms))))
+        gm, w_gm = float(gms[k]), float(w_pc[k])
+    return Margins(gm, pm, w_gm, w_pm)
 
 
 def design_observer(design, fast_cutoff_ratio: float = 20.0) -> DisturbanceObserver:

@@ -59,7 +59,7 @@ import scipy.linalg
 from scipy.optimize import brentq
 
 from ._validate import check_finite, check_positive
-from .loops import LOOP_NAMES, REFERENCE_PATHS, Margins, setpoint_weight
+from .loops import LOOP_NAMES, REFERENCE_PATHS, Margins, _margins, setpoint_weight
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
@@ -353,8 +353,8 @@ class SampledLoop:
             self._get(name)
         return {name: self._response(name, omega) for name in names}
 
-    def margins(self, n_grid: int = 4000) -> Margins:
-        """Gain and phase margins of the discrete open loop on 0 < ω <= π/T.
+    def crossovers(self, n_grid: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+        """Gain and phase crossover frequencies of the discrete open loop on 0 < ω <= π/T.
 
         Parameters
         ----------
@@ -364,16 +364,9 @@ class SampledLoop:
 
         Returns
         -------
-        Margins
-            Same conventions as :meth:`ClosedLoop.margins`: the gain margin
-            closest to 1 on a log scale over the phase crossovers with
-            Re L < 0 (including ω = π/T, where L is real), the phase margin
-            with the smallest |value| over the gain crossovers. The fast
-            observer's ``plant_observed`` can itself be unstable (a lightly
-            unstable resonance pair for R0 <~ 1, also in continuous time), so
-            margins alone do not decide stability: use :attr:`stable`.
-            python-control's ``stability_margins`` is not used: on these
-            loops (poles clustered near z = 1) it reports spurious crossings.
+        gain, phase : numpy.ndarray
+            Increasing frequencies (rad/s): |L| = 1, and L real and negative (on the -180°
+            line; ω = π/T, where L is real, when L(-1) < 0).
         """
         n_grid = int(n_grid)
         if n_grid < 10:
@@ -385,32 +378,79 @@ class SampledLoop:
         lo = 1e-3 * min(min(scales), self.nyquist)
         w = np.logspace(math.log10(lo), math.log10(self.nyquist), n_grid)
         w[-1] = self.nyquist
-
-        def L(x):
-            return complex(self._response("open_loop", np.array([x]))[0])
-
-        Lw = self._response("open_loop", w)
+        L = self._open_loop_at
+        Lw = L(w)
         mag = np.abs(Lw) - 1.0
-        pm, w_pm = math.inf, math.nan
-        cands = []
-        for i in np.flatnonzero(np.sign(mag[:-1]) * np.sign(mag[1:]) < 0):
-            wc = brentq(lambda x: abs(L(x)) - 1.0, w[i], w[i + 1], xtol=1e-14 * w[i + 1])
-            m = math.degrees(np.angle(L(wc))) + 180.0
-            cands.append((((m + 180.0) % 360.0) - 180.0, wc))
-        if cands:
-            pm, w_pm = min(cands, key=lambda c: abs(c[0]))
+        w_gc = [brentq(lambda x: abs(L(x)) - 1.0, w[i], w[i + 1], xtol=1e-14 * w[i + 1])
+                for i in np.flatnonzero(np.sign(mag[:-1]) * np.sign(mag[1:]) < 0)]
         im = Lw.imag
-        cands = []
-        for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
-            wc = brentq(lambda x: L(x).imag, w[i], w[i + 1], xtol=1e-14 * w[i + 1])
-            cands.append((L(wc), wc))
-        Ln = L(self.nyquist)                  # z = -1: L is real there
-        cands.append((complex(Ln.real, 0.0), self.nyquist))
-        neg = [(1.0 / abs(v), wc) for v, wc in cands if v.real < 0 and abs(v) > 0]
-        gm, w_gm = math.inf, math.nan
-        if neg:
-            gm, w_gm = min(neg, key=lambda c: abs(math.log(c[0])))
-        return Margins(float(gm), float(pm), float(w_gm), float(w_pm))
+        w_pc = [brentq(lambda x: L(x).imag, w[i], w[i + 1], xtol=1e-14 * w[i + 1])
+                for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)]
+        w_pc = [x for x in w_pc if L(x).real < 0]
+        if L(self.nyquist).real < 0:            # z = -1: L is real there
+            w_pc.append(self.nyquist)
+        return np.array(w_gc), np.array(w_pc)
+
+    def _open_loop_at(self, w):
+        """L(e^{jωT}) at a frequency or an array of them (rad/s); at ω = π/T its real part."""
+        w = np.asarray(w, dtype=float)
+        Lw = self._response("open_loop", np.atleast_1d(w))
+        Lw = np.where(np.atleast_1d(w) == self.nyquist, Lw.real + 0j, Lw)
+        return Lw if w.ndim else complex(Lw[0])
+
+    def margins(self, n_grid: int = 4000) -> Margins:
+        """Gain and phase margins of the discrete open loop on 0 < ω <= π/T.
+
+        Parameters
+        ----------
+        n_grid : int, optional
+            Log-spaced frequencies scanned for crossings (:meth:`crossovers`).
+
+        Returns
+        -------
+        Margins
+            Same conventions as :meth:`ClosedLoop.margins`: the gain margin
+            closest to 1 on a log scale over the phase crossovers with
+            Re L < 0 (including ω = π/T, where L is real), the phase margin
+            with the smallest |value| over the gain crossovers. The fast
+            observer's ``plant_observed`` can itself be unstable (a lightly
+            unstable resonance pair for R0 <~ 1, also in continuous time), so
+            margins alone do not decide stability: use :attr:`stable`, or
+            :func:`twomass.stability.loop_stability` for the Nyquist count and
+            the whole stable range of loop gain.
+            python-control's ``stability_margins`` is not used: on these
+            loops (poles clustered near z = 1) it reports spurious crossings.
+        """
+        return _margins(self.crossovers(n_grid), self._open_loop_at)
+
+    @property
+    def open_loop_poles(self) -> np.ndarray:
+        """Poles of the open loop e_k -> ω_M,k in the s-plane (ln(z)/T, rad/s), sorted by
+        real part (the PI's integrator and the plant's rigid mode are at z = 1: s = 0)."""
+        lam = np.linalg.eigvals(self.matrices["open_loop"][0])      # z - 1
+        with np.errstate(divide="ignore"):
+            p = np.log1p(lam.astype(complex)) / self.sample_time
+        return p[np.argsort(p.real, kind="stable")]
+
+    def poles_with_gain(self, k: float) -> np.ndarray:
+        """Closed-loop poles with the open loop scaled by a gain factor.
+
+        Parameters
+        ----------
+        k : float
+            Factor on the open loop e_k -> ω_M,k (1: the loop as designed).
+
+        Returns
+        -------
+        numpy.ndarray
+            s-plane poles ln(z)/T (rad/s) of x+ = (A - k B C) x (the loop e = -k ω_M), sorted
+            by real part; ``k = 1`` gives :attr:`poles`.
+        """
+        Mm1, B, C, D = self.matrices["open_loop"]
+        lam = np.linalg.eigvals(Mm1 - k * (B @ C) / (1.0 + k * D[0, 0]))
+        with np.errstate(divide="ignore"):
+            p = np.log1p(lam.astype(complex)) / self.sample_time
+        return p[np.argsort(p.real, kind="stable")]
 
 
 def sampled_loop(scenario, observer: str | None = None, *, real: bool = True) -> SampledLoop:
