@@ -19,6 +19,7 @@ import re
 from pathlib import Path
 from urllib.parse import parse_qsl
 
+import control
 import numpy as np
 import pytest
 from conftest import wait_until
@@ -89,7 +90,12 @@ _READ = r"""() => {
     if (el.dataset && el.dataset.annotation && el.getBoundingClientRect().height > 0)
       annotations[el.dataset.annotation] = text(el);
   }
-  return {tables, sliders, inputs, selects, alerts, status, summary, annotations,
+  const stability = {};
+  for (const el of all) {
+    if (el.dataset && el.dataset.stability && el.getBoundingClientRect().height > 0)
+      stability[el.dataset.stability] = text(el);
+  }
+  return {tables, sliders, inputs, selects, alerts, status, summary, annotations, stability,
           url: location.search};
 }"""
 
@@ -151,9 +157,55 @@ def url_state(search: str) -> tuple[tm.Scenario, str]:
     return tm.Scenario(**kw), view
 
 
-def _margins_texts(m):
-    gm = [] if math.isinf(m.gain_margin) else [m.gain_margin, 20 * math.log10(m.gain_margin)]
-    return (gm or [math.inf]), ([m.phase_margin])
+def _stable_windows(ss, discrete: bool) -> tuple[int, int, list]:
+    """(P, Z, [(k_low, k_high), ...]) of the loop e -> ω_M given as a python-control state
+    space: open-loop poles outside the stable region, closed-loop ones at gain 1, and the
+    windows of gain factor k with a stable closed loop, from the eigenvalues of
+    A - k B C / (1 + k D) on a 5 % grid of k in [1e-6, 1e6], each edge bisected to 1e-9. A
+    window open at an end of the grid is unbounded there (k_low = 0, k_high = inf): as
+    k -> 0 the PI's and the plant's integrators leave s = 0 as s^2 + k c (Kp s + KI) = 0,
+    stable for every k > 0; as k -> inf two poles approach the antiresonance zeros ±jω_a of
+    N_MM without crossing (Re s ~ 1/k), so outside the grid no eigenvalue's sign can be
+    trusted and none is read."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+
+    def outside(lam):
+        return int(np.sum(np.abs(lam) > 1.0)) if discrete else int(np.sum(lam.real > 0.0))
+
+    def stable(k):
+        return outside(np.linalg.eigvals(A - k * (B @ C) / (1.0 + k * D[0, 0]))) == 0
+
+    lam = np.linalg.eigvals(A)                   # the integrators: within rounding of s = 0 / z = 1
+    scale = max(1.0, float(np.max(np.abs(lam))))
+    P = (int(np.sum(np.abs(lam) > 1.0 + 1e-9)) if discrete
+         else int(np.sum(lam.real > 1e-7 * scale)))
+    Z = outside(np.linalg.eigvals(A - (B @ C) / (1.0 + D[0, 0])))
+    ks = np.exp(np.arange(math.log(1e-6), math.log(1e6), math.log(1.05)))
+    flags = [stable(k) for k in ks]
+
+    def edge(a, b, rising):           # the stability changes between a and b
+        for _ in range(60):
+            m = math.sqrt(a * b)
+            if stable(m) == rising:
+                b = m
+            else:
+                a = m
+        return math.sqrt(a * b)
+
+    windows, start = [], (0.0 if flags[0] else None)
+    for i in range(1, len(ks)):
+        if flags[i] and not flags[i - 1]:
+            start = edge(ks[i - 1], ks[i], True)
+        elif flags[i - 1] and not flags[i]:
+            windows.append((start, edge(ks[i - 1], ks[i], False)))
+            start = None
+    if start is not None:
+        windows.append((start, math.inf))
+    return P, Z, windows
+
+
+def _db(k):
+    return 20 * math.log10(k)
 
 
 class Computed:
@@ -163,6 +215,7 @@ class Computed:
         self.scen = scen
         self.sampled = scen.sample_time > 0
         self.sim = {o: tm.simulate(scen.replace(observer=o)) for o in ("fast", "slow", "pi")}
+        self.nyquist = {}                # observer -> P, Z, stable windows (gains())
 
     def loop(self, o):
         if self.sampled:
@@ -187,13 +240,29 @@ class Computed:
         rows["Kp"], rows["KI"], rows["τ"] = [d.Kp], [d.KI], [d.tau]
         rows["γ nominal"] = list(d.gamma)
         rows["γ real loop"] = [] if self.sampled else list(s.loop(o).gamma)
-        rows["gain margin"], rows["phase margin"] = _margins_texts(m)
+        ss = loop.ss("open_loop") if self.sampled else control.ss(loop.tf("open_loop"))
+        P, Z, windows = _stable_windows(ss, self.sampled)
+        around = [w for w in windows if w[0] < 1.0 < w[1]]
+        if Z == 0 and around:
+            lo, hi = around[0]
+            high = [math.inf] if math.isinf(hi) else [hi, _db(hi)]
+            rows["gain margin"] = (([lo, _db(lo)] if lo > 0 else []) + high, [])
+            rows["phase margin"] = ([m.phase_margin], [] if math.isinf(m.phase_margin)
+                                    else [m.omega_phase])
+        else:
+            rows["gain margin"] = ([], [x for w in windows for x in w])
+            rows["phase margin"] = ([], [] if math.isinf(m.phase_margin)
+                                    else [m.phase_margin, m.omega_phase])
+        rows["open-loop unstable poles"] = ([P, P - Z], [-1, Z])
+        self.nyquist[o] = {"P": P, "Z": Z, "windows": windows,
+                           "conditional": Z == 0 and bool(around) and around[0][0] > 0}
         me, pi = self.sim[o].metrics, self.sim["pi"].metrics
         rows["overshoot / settling"] = ([me["overshoot"], me["settling_time"]],
                                         [pi["overshoot"], pi["settling_time"]])
         rows["load dip / recovery"] = ([me["dip"], me["recovery_time"]],
                                        [pi["dip"], pi["recovery_time"]])
-        rows["verdict"] = (loop.stable, float(max(loop.poles.real)), bool(me["stable"]))
+        rows["verdict"] = (loop.stable, float(max(loop.poles.real)), bool(me["stable"]),
+                           self.nyquist[o]["conditional"])
         return rows
 
 
@@ -254,10 +323,12 @@ def gains_mismatches(rows, want: dict, o: str) -> list[str]:
             continue
         cells = shown[label]
         if label == "verdict":
-            lin, max_re, nl = exp
+            lin, max_re, nl, conditional = exp
             value, note = cells[0], cells[1] if len(cells) > 1 else ""
             if ("UNSTABLE" in value) == lin or "stable" not in value.lower():
                 bad.append(f"{o}: verdict {value!r}, linear loop stable = {lin}")
+            if ("conditionally stable" in value) != conditional:
+                bad.append(f"{o}: verdict {value!r}, conditionally stable = {conditional}")
             why = numbers_differ(value.split("max Re")[-1], [max_re])
             if why:
                 bad.append(f"{o}: verdict max Re {why}")
@@ -274,6 +345,44 @@ def gains_mismatches(rows, want: dict, o: str) -> list[str]:
         why = numbers_differ(cells[0], value_exp)
         if why:
             bad.append(f"{o}: {label} {why}")
+    return bad
+
+
+def stability_mismatches(shown: dict, comp: Computed, view: str) -> list[str]:
+    """The Stability tabs' words (where open) against python-control's state space of the
+    open loop: the unstable open-loop poles P, the closed loop's Z and the stable gains."""
+    bad = []
+    for o, text in shown.items():
+        if view not in ("both", o):
+            bad.append(f"stability text of {o} shown in view {view}")
+            continue
+        comp.gains(o)
+        ny = comp.nyquist[o]
+        P, Z, windows = ny["P"], ny["Z"], ny["windows"]
+        head = ("Open loop: no unstable poles" if P == 0 else
+                f"Open loop: {P} unstable pole{'s' if P > 1 else ''}")
+        if not text.startswith(head):
+            bad.append(f"stability of {o}: {text[:80]!r}…, P = {P}")
+        if Z:
+            where = re.search(r"Closed loop: (\d+) unstable pole.*?\.(.*?)(?:□|○|Nyquist plot:)", text)
+            if where is None or int(where.group(1)) != Z:
+                bad.append(f"stability of {o}: {text!r}, Z = {Z}")
+            elif numbers_differ(where.group(2), [x for w in windows for x in w]):
+                bad.append(f"stability of {o}: windows "
+                           f"{numbers_differ(where.group(2), [x for w in windows for x in w])}")
+            continue
+        lo, hi = [w for w in windows if w[0] < 1.0 < w[1]][0]
+        if ny["conditional"]:
+            m = re.search(r"may fall to (×\S+ \(\S+ %\)) or rise (without bound|×\S+)\.", text)
+            want = [lo, 100 * lo] + ([] if math.isinf(hi) else [hi])     # "×0.0161 (1.61 %)"
+            if m is None or numbers_differ(m.group(1) + " " + m.group(2), want):
+                bad.append(f"stability of {o}: {text!r}, stable for {lo:.4g} < k < {hi:.4g}")
+        elif math.isinf(hi) != ("Stable for every loop gain." in text):
+            bad.append(f"stability of {o}: {text!r}, stable for k < {hi:.4g}")
+        elif not math.isinf(hi):
+            m = re.search(r"stays below (×\S+) \(the gain margin\)", text)
+            if m is None or numbers_differ(m.group(1), [hi]):
+                bad.append(f"stability of {o}: {text!r}, stable for k < {hi:.4g}")
     return bad
 
 
@@ -408,6 +517,7 @@ def screen_mismatches(page, variants=False, controls=True) -> list[str]:
     bad += comparison_mismatches(ps["tables"].get("comparison"), ps["summary"], comp)
     bad += annotation_mismatches(ps["annotations"], comp, view,
                                  dict(parse_qsl(ps["url"].lstrip("?"))).get("annotations") != "off")
+    bad += stability_mismatches(ps["stability"], comp, view)
     if variants:
         rows = ps["tables"].get("variants")
         bad += (["variants table not on the page"] if rows is None
@@ -540,6 +650,44 @@ def _tab(page, name):
 
 def _preset_shown(page):
     return _read(page)["selects"].get("Preset")
+
+
+#: Links whose loops differ in kind: conditionally stable (fast, R0 = 1), stable for every gain
+#: (R0 = 5), unstable with comfortable margins (sampled, R0 = 0.2), and a torque limit that
+#: cannot hold the load step.
+STABILITY_LINKS = ("", "?inertia_ratio=5", "?inertia_ratio=0.2&sample_time=0.01",
+                   "?torque_limit=0.5")
+
+
+def test_stability_tab_shows_the_nyquist_count_and_gain_range(page):
+    """The Stability tab's words and the gains rows against python-control's state space,
+    after a fresh link, after following links of every kind, and after a key press while the
+    tab is open; the plots' crossings sit on |L| = 1 (0 dB) and on −180° (mod 360°)."""
+    check = Checker(page)
+    _open(page)
+    _tab(page, "Stability")
+    for query in STABILITY_LINKS:
+        _open(page, query)
+        _tab(page, "Stability")
+        wait_until(lambda: set(_read(page)["stability"]) == {"fast", "slow"}, TIMEOUT_S)
+        check(f"opening {query or 'the default link'} on the Stability tab")
+        points = page.evaluate("""() => { const s = Bokeh.documents[0]
+            .get_model_by_name('crossings_fast'); return s ? s.data : null; }""")
+        assert points is not None and len(points["kind"]) > 0
+        for kind, db, deg in zip(points["kind"], points["db"], points["deg"]):
+            if kind == "gain":
+                assert abs(db) < 1e-6, points
+            else:
+                assert abs((deg + 180.0) / 360.0 - round((deg + 180.0) / 360.0)) < 1e-6, points
+        text = _read(page)["stability"]
+        if "torque_limit=0.5" in query:
+            rows = {r[0]: r[1:] for r in _read(page)["tables"]["gains-fast"]}
+            assert "cannot out-torque the load" in rows["verdict"][1], rows["verdict"]
+        if "sample_time=0.01" in query:
+            assert "Closed loop: 2 unstable poles" in text["fast"], text
+    _press(page, "Inertia ratio R0", "ArrowLeft", 3)
+    check("three key presses on R0 with the Stability tab open")
+    assert page.errors == []
 
 
 def test_every_kind_of_change_shows_the_computed_values(page, tmp_path):
@@ -756,4 +904,5 @@ def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport)
 
 #: Compare sub-tabs and a source (and column) that holds data once the tab is shown.
 SUB_TABS = {"Time responses": ("time_slow", "t"), "Frequency responses": ("freq_slow", "w"),
-            "Poles": ("poles_real_slow", "x"), "Coefficient diagram": ("cdm_a_real_slow", "a")}
+            "Poles": ("poles_real_slow", "x"), "Coefficient diagram": ("cdm_a_real_slow", "a"),
+            "Stability": ("open_loop_slow", "w")}

@@ -35,7 +35,7 @@ from . import cdm
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
-__all__ = ["ClosedLoop", "Margins", "closed_loop", "design_observer", "LOOP_NAMES",
+__all__ = ["ClosedLoop", "Margins", "closed_loop", "design_observer", "margins_at", "LOOP_NAMES",
            "REFERENCE_PATHS", "SETPOINT_WEIGHT", "setpoint_weight"]
 
 #: Transfer functions every :class:`ClosedLoop` provides.
@@ -303,7 +303,7 @@ class ClosedLoop:
             of loop gain that keeps the loop stable (both margins of a conditionally stable
             loop) see :func:`twomass.stability.loop_stability`.
         """
-        return _margins(self.crossovers(), self._open_loop_at)
+        return margins_at(self.crossovers(), self._open_loop_at)
 
     def _open_loop_at(self, w):
         N, D = self.polynomials["open_loop"]
@@ -334,10 +334,25 @@ class ClosedLoop:
         return p[np.argsort(p.real, kind="stable")]
 
 
-def _margins(crossovers, L) -> Margins:
-    """The margins closest to instability at the crossovers ``(gain, phase)`` of ``L(ω)``:
-    the phase margin with the smallest |value| and the gain margin closest to 1 on a log
-    scale (shared by the continuous and the sampled loop)."""
+def margins_at(crossovers, L) -> Margins:
+    """The margins closest to instability at given crossovers of an open loop.
+
+    Shared by the continuous and the sampled loop (:meth:`ClosedLoop.margins`,
+    :meth:`twomass.sampled.SampledLoop.margins`).
+
+    Parameters
+    ----------
+    crossovers : (array_like, array_like)
+        Gain crossovers (|L| = 1) and phase crossovers (L real, negative), rad/s.
+    L : callable
+        ``L(omega_array)``: the open loop's complex response there.
+
+    Returns
+    -------
+    Margins
+        The phase margin with the smallest |value| and the gain margin closest to 1 on a
+        log scale.
+    """
     w_gc, w_pc = crossovers
     pm, w_pm = math.inf, math.nan
     if len(w_gc):

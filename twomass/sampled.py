@@ -59,7 +59,7 @@ import scipy.linalg
 from scipy.optimize import brentq
 
 from ._validate import check_finite, check_positive
-from .loops import LOOP_NAMES, REFERENCE_PATHS, Margins, _margins, setpoint_weight
+from .loops import LOOP_NAMES, REFERENCE_PATHS, Margins, margins_at, setpoint_weight
 from .observer import DisturbanceObserver
 from .plant import TwoMassPlant
 
@@ -421,7 +421,7 @@ class SampledLoop:
             python-control's ``stability_margins`` is not used: on these
             loops (poles clustered near z = 1) it reports spurious crossings.
         """
-        return _margins(self.crossovers(n_grid), self._open_loop_at)
+        return margins_at(self.crossovers(n_grid), self._open_loop_at)
 
     @property
     def open_loop_poles(self) -> np.ndarray:

@@ -36,9 +36,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .loops import Margins
+from .loops import Margins, margins_at
 
 __all__ = ["LoopStability", "loop_stability", "torque_shortfall"]
+
+#: Critical gains outside [1/_RESOLVED, _RESOLVED] are not resolved: |L| there is below (or
+#: above) what the crossings are computed to, and no drive runs at such a gain factor.
+_RESOLVED = 1e12
 
 #: A pole counts as on the boundary (an integrator, an undamped mode) when |Re s| is below
 #: this fraction of the largest pole magnitude (or of 1 rad/s).
@@ -66,7 +70,7 @@ class LoopStability:
         Every interval of k > 0 with a stable closed loop (empty when none).
     critical_gains : numpy.ndarray
         Increasing k > 0 at which a closed-loop pole is on the boundary: 1/|L| at the
-        phase crossovers.
+        phase crossovers (those within 1e-12 to 1e12; beyond, a bound shows as 0 or ``inf``).
     critical_frequencies : numpy.ndarray
         Their frequencies (rad/s): the phase crossovers (L real, negative).
     gain_crossovers : numpy.ndarray
@@ -226,11 +230,13 @@ def loop_stability(loop) -> LoopStability:
     Z, _ = _count_right(np.asarray(loop.poles))
     w_gc, w_pc = loop.crossovers()
     w_pc = np.asarray(w_pc, dtype=float)
-    L = loop.frequency_response(w_pc, ("open_loop",))["open_loop"]
+    response = lambda w: loop.frequency_response(w, ("open_loop",))["open_loop"]  # noqa: E731
+    margins = margins_at((w_gc, w_pc), response)
     with np.errstate(divide="ignore"):
-        k_crit = 1.0 / np.abs(L)
-    order = np.argsort(k_crit, kind="stable")
-    k_crit, w_pc = k_crit[order], w_pc[order]
+        k_crit = 1.0 / np.abs(response(w_pc))
+    keep = (k_crit >= 1.0 / _RESOLVED) & (k_crit <= _RESOLVED)
+    order = np.argsort(k_crit[keep], kind="stable")
+    k_crit, w_pc = k_crit[keep][order], w_pc[keep][order]
     edges = np.concatenate(([0.0], k_crit, [math.inf]))
     intervals = []
     for a, b in zip(edges[:-1], edges[1:]):
@@ -248,7 +254,7 @@ def loop_stability(loop) -> LoopStability:
             if a < 1.0 < b:
                 lo, hi = a, b
     return LoopStability(float(loop.sample_time), P, marginal, Z, lo, hi, tuple(intervals),
-                         k_crit, w_pc, np.asarray(w_gc, dtype=float), loop.margins())
+                         k_crit, w_pc, np.asarray(w_gc, dtype=float), margins)
 
 
 def torque_shortfall(scenario) -> str:

@@ -16,9 +16,9 @@ from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .layout import FLOW_CSS, PLOTS_FIRST_CSS, touch
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
-                     gains_rows, table_pane)
+                     gains_rows, stability_html, table_pane)
 
-SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram")
+SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram", "Stability")
 
 
 def guarded_tabs(tabs, store, label="Tabs"):
@@ -97,6 +97,7 @@ class ObserverColumn(pn.viewable.Viewer):
         self.caption = table_pane(name=f"annotations_{observer}",
                                   visible=store.state.annotations == "on")
         self.figs.show_annotations = store.state.annotations == "on"   # then by annotate()
+        self.stability_text = table_pane(name=f"stability_{observer}")
         self._pending = set(GROUPS)         # groups whose data is not sent yet
         self.ready = False                  # the time responses are not in the page yet
         self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
@@ -121,6 +122,8 @@ class ObserverColumn(pn.viewable.Viewer):
             parts = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
             if group == "time":                 # legend, speeds, the annotations' words, ...
                 parts.insert(2, self.caption)
+            elif group == "stability":          # the plots, then what they say
+                parts.append(self.stability_text)
             box.objects = parts
 
     def new_results(self) -> None:
@@ -140,8 +143,12 @@ class ObserverColumn(pn.viewable.Viewer):
         if groups:
             self.figs.update(res, groups)
             self._pending -= groups
-        if "time" in groups and self.observer in res.annotations:
-            self.caption.object = annotation_html(self.observer, res.annotations[self.observer])
+        o = self.observer
+        if "time" in groups and o in res.annotations:
+            self.caption.object = annotation_html(o, res.annotations[o])
+        if "stability" in groups and o in res.stability:
+            self.stability_text.object = stability_html(o, res.stability[o],
+                                                        res.open_loop[o]["points"])
 
     def annotate(self) -> None:
         """The annotations switched on or off (nothing is recomputed)."""

@@ -33,6 +33,9 @@ class Results:
     comparison: tuple = ()                         # twomass.MetricVerdict per compared metric
     reasons: dict = field(default_factory=dict)    # observer (+ "_load") -> why (the theory)
     annotations: dict = field(default_factory=dict)  # observer -> annotate(): where the metrics are
+    stability: dict = field(default_factory=dict)  # observer -> twomass.LoopStability
+    open_loop: dict = field(default_factory=dict)  # observer -> open_loop_data(): Bode, Nyquist
+    shortfall: str = ""                            # why the torque limit cannot hold the load
 
 
 def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
@@ -73,11 +76,42 @@ def _cdm(poly) -> tuple[dict, dict, str]:
             {"i": d.order[1:-1].tolist(), "g": d.gamma.tolist(), "gs": d.gamma_star.tolist()}, "")
 
 
-def gains_table(observer: str, design, loop) -> list[tuple[str, str, str]]:
-    """(quantity, value, equation) rows of the gains panel."""
-    m = loop.margins()
-    gm = "∞" if math.isinf(m.gain_margin) else f"{m.gain_margin:.4g} ({20 * math.log10(m.gain_margin):.3g} dB)"
-    pm = "∞" if math.isinf(m.phase_margin) else f"{m.phase_margin:.4g}°"
+def _gain(k: float) -> str:
+    return "∞" if math.isinf(k) else f"×{k:.3g} ({20 * math.log10(k):.3g} dB)"
+
+
+def margin_cells(st) -> tuple[tuple[str, str], tuple[str, str], tuple[str, str]]:
+    """(value, note) of the gain margin, phase margin and Nyquist rows of a
+    :class:`twomass.LoopStability`: both gain margins of a conditionally stable loop, and no
+    margin at all, but the stable gains, for a loop that is not stable."""
+    m = st.margins
+    if not st.stable:
+        where = "; ".join(f"×{a:.3g} to ×{b:.3g}".replace("×inf", "∞") for a, b in st.stable_gains)
+        gain = ("none: unstable", f"stable only for loop gains {where}" if where else
+                "no loop gain makes it stable")
+    elif st.conditionally_stable:
+        gain = (f"fall to {_gain(st.gain_low)}, rise {_gain(st.gain_high)}",
+                "conditionally stable: too little gain destabilises it too")
+    else:
+        gain = (_gain(st.gain_high), "real loop: the loop gain may rise this much")
+    if st.stable:
+        phase = ("∞" if math.isinf(m.phase_margin) else f"{m.phase_margin:.4g}°",
+                 "real loop" + ("" if math.isinf(m.phase_margin) else
+                                f", at ω = {m.omega_phase:.3g} rad/s"))
+    else:
+        phase = ("none: unstable", "" if math.isinf(m.phase_margin) else
+                 f"{m.phase_margin:.4g}° at ω = {m.omega_phase:.3g} rad/s means nothing here")
+    P, N = st.open_loop_unstable, st.encirclements
+    nyq = (f"P = {P}, N = {N}", f"Nyquist: stable iff N = P (turns round −1, counter-clockwise)"
+           f"; Z = P − N = {st.closed_loop_unstable}")
+    return gain, phase, nyq
+
+
+def gains_table(observer: str, design, loop, st=None) -> list[tuple[str, str, str]]:
+    """(quantity, value, equation) rows of the gains panel (``st``: the loop's
+    :func:`twomass.loop_stability`, computed here if not given)."""
+    st = tm.loop_stability(loop) if st is None else st
+    (gm, gm_note), (pm, pm_note), (nyq, nyq_note) = margin_cells(st)
     rows = []
     if observer == "fast":
         obs = loop.observer
@@ -93,8 +127,55 @@ def gains_table(observer: str, design, loop) -> list[tuple[str, str, str]]:
              ("γ nominal", _fmt(design.gamma), "eqs. (17)-(19)" if observer == "fast" else "eqs. (32)-(35)"),
              ("γ real loop", _fmt(None if loop.sample_time else loop.gamma),
               "sampled: no CDM form" if loop.sample_time else "model error, finite ω_o"),
-             ("gain margin", gm, "real loop"), ("phase margin", pm, "real loop")]
+             ("gain margin", gm, gm_note), ("phase margin", pm, pm_note),
+             ("open-loop unstable poles", nyq, nyq_note)]
     return rows
+
+
+def _compress(h: np.ndarray) -> np.ndarray:
+    """The Nyquist plot's radial scale: |L| inside the unit circle, 1 + ln|L| outside (a
+    homeomorphism fixing the unit circle and −1, so every encirclement of −1 is kept)."""
+    r = np.abs(h)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(r > 1.0, 1.0 + np.log(np.where(r > 1.0, r, 1.0)), r)
+        return np.where(r > 0, h / np.where(r > 0, r, 1.0) * rho, 0.0)
+
+
+def open_loop_data(loop, w: np.ndarray, st) -> dict:
+    """The open speed loop L for its Bode and Nyquist plots, and its crossovers.
+
+    Returns
+    -------
+    dict
+        ``curve``: columns ``w``, ``db``, ``deg`` (unwrapped) and the compressed Nyquist
+        ``x``, ``y`` (positive ω; the negative frequencies are its mirror ``-y``);
+        ``points``: the gain crossovers (|L| = 1) and the phase crossovers (L real, negative)
+        with ``w``, ``db``, ``deg``, ``x``, ``y``, ``kind``; ``levels``: the odd multiples of
+        -180° the phase passes (deg).
+    """
+    if loop.sample_time:
+        w = np.append(w[w < math.pi / loop.sample_time], math.pi / loop.sample_time)
+    h = loop.frequency_response(w, ("open_loop",))["open_loop"]
+    ok = np.isfinite(h)
+    w, h = w[ok], h[ok]
+    deg = np.degrees(np.unwrap(np.angle(h)))
+    z = _compress(h)
+    crossing_w = np.concatenate([st.gain_crossovers, st.critical_frequencies])
+    kinds = ["gain"] * len(st.gain_crossovers) + ["phase"] * len(st.critical_frequencies)
+    hc = loop.frequency_response(crossing_w, ("open_loop",))["open_loop"]
+    deg_c = np.interp(np.log(crossing_w), np.log(w), deg) if w.size else crossing_w * 0
+    # each crossing's phase: its principal value moved to the unwrapped curve's turn
+    principal = np.degrees(np.angle(hc))
+    deg_c = principal + 360.0 * np.round((deg_c - principal) / 360.0)
+    zc = _compress(hc)
+    lo, hi = (float(deg.min()), float(deg.max())) if deg.size else (0.0, 0.0)
+    levels = [-180.0 - 360.0 * k for k in range(-3, 6) if lo - 1 <= -180.0 - 360.0 * k <= hi + 1]
+    return {"curve": {"w": w.astype(np.float32), "db": _db(h), "deg": deg.astype(np.float32),
+                      "x": z.real.astype(np.float32), "y": z.imag.astype(np.float32)},
+            "points": {"w": crossing_w.tolist(), "db": (20 * np.log10(np.abs(hc))).tolist(),
+                       "deg": deg_c.tolist(), "x": zc.real.tolist(), "y": zc.imag.tolist(),
+                       "kind": kinds},
+            "levels": levels or [-180.0]}
 
 
 def _loop(scenario, real=True):
@@ -131,6 +212,7 @@ def compute_scenarios(scen: dict) -> Results:
     real = base.real_plant()
     res.marks = {"omega_a": real.omega_a, "omega_r": real.omega_r,
                  "torque_limit": base.torque_limit}
+    res.shortfall = tm.torque_shortfall(base)
     pi_loop = _loop(scen["pi"])
     pi_fr = pi_loop.frequency_response(w, ("ref_to_omega_L", "load_to_omega_L"))
     pi_sim = tm.simulate(scen["pi"])
@@ -164,13 +246,18 @@ def compute_scenarios(scen: dict) -> Results:
         res.time[o]["pi_omega_L"] = pi_sim.omega_L
         res.time[o]["pi_T_M"] = pi_sim.T_M
         res.metrics[o] = sim.metrics
-        res.gains[o] = gains_table(o, design, loop)
-        stable_lin = loop.stable
+        st = tm.loop_stability(loop)
+        res.stability[o] = st
+        res.open_loop[o] = open_loop_data(loop, w, st)
+        res.gains[o] = gains_table(o, design, loop, st)
         worst = float(np.max(loop.poles.real))
         nl = "stable" if sim.metrics["stable"] else "NOT stable (limit cycle or divergence)"
+        if res.shortfall:
+            nl = ("NOT stable" if not sim.metrics["stable"] else "stable") + f": {res.shortfall}"
         kind = "sampled real loop" if sampled else "linear real loop"
-        res.verdict[o] = (f"{kind} {'stable' if stable_lin else 'UNSTABLE'} "
-                          f"(max Re = {worst:.3g}); nonlinear simulation {nl}")
+        lin = ("UNSTABLE" if not st.stable else
+               "conditionally stable" if st.conditionally_stable else "stable")
+        res.verdict[o] = f"{kind} {lin} (max Re = {worst:.3g}); nonlinear simulation {nl}"
         max_re[o] = worst
         res.annotations[o] = annotate(sim)
         res.reasons[o] = reason(o, design, base.inertia_ratio)

@@ -6,15 +6,16 @@ import math
 
 import numpy as np
 from bokeh.models import (BoxAnnotation, CDSView, ColumnDataSource, DataRange1d, GlyphRenderer,
-                          HoverTool, Line, Range1d, Span)
+                          GroupFilter, HoverTool, Line, Range1d, Span)
 from bokeh.plotting import figure
 
 COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
           "ref": "#2ca02c", "M": "#ff7f0e", "L": "#1f77b4", "Ts": "#8c564b", "dhat": "#17becf"}
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 DAMPING = (0.2, 0.5, 0.7)
-#: Data groups, one per tab: time responses, frequency responses, poles, coefficient diagram.
-GROUPS = ("time", "freq", "poles", "cdm")
+#: Data groups, one per tab: time responses, frequency responses, poles, coefficient diagram,
+#: the open loop's stability (Bode with its crossovers, Nyquist).
+GROUPS = ("time", "freq", "poles", "cdm", "stability")
 
 
 def _range():
@@ -115,6 +116,10 @@ class ObserverFigures:
         self.cdm = {k: ColumnDataSource(name=f"cdm_{k}_{o}", data={"i": [], k[0]: []} if k[0] == "a"
                                         else {"i": [], "g": [], "gs": []})
                     for k in ("a_nominal", "a_real", "g_nominal", "g_real")}
+        self.open_loop = ColumnDataSource(name=f"open_loop_{o}", data={})
+        self.crossings = ColumnDataSource(name=f"crossings_{o}", data={
+            "w": [], "db": [], "deg": [], "x": [], "y": [], "kind": []})
+        self.levels = ColumnDataSource(name=f"phase_levels_{o}", data={"y": []})
         self.annotated = ColumnDataSource(name=f"annotations_{o}",
                                           data={"x": [], "y": [], "marker": []})
         self.marks, self.limits, self.annotation_marks = [], [], {}
@@ -153,8 +158,52 @@ class ObserverFigures:
     speed, torque = _member("time", 0), _member("time", 1)
     plant_mag, plant_phase, closed = _member("freq", 0), _member("freq", 1), _member("freq", 2)
     pole_fig, cdm_fig = _member("poles", 0), _member("cdm", 0)
+    ol_mag, ol_phase, nyquist = (_member("stability", 0), _member("stability", 1),
+                                 _member("stability", 2))
     #: the figure attributes, in the order of the tabs
-    FIGURES = ("speed", "torque", "plant_mag", "plant_phase", "closed", "pole_fig", "cdm_fig")
+    FIGURES = ("speed", "torque", "plant_mag", "plant_phase", "closed", "pole_fig", "cdm_fig",
+               "ol_mag", "ol_phase", "nyquist")
+
+    def _build_stability(self):
+        """The open speed loop L (broken at the PI's speed measurement): Bode with its gain
+        crossovers (○, |L| = 1) and phase crossovers (□, L real and negative), and the Nyquist
+        plot with −1, the unit circle and the same points."""
+        label, color, w = self.label, self.color, self.ranges["w"]
+        gain = CDSView(filter=GroupFilter(column_name="kind", group="gain"))
+        phase = CDSView(filter=GroupFilter(column_name="kind", group="phase"))
+        mag = _fig(f"{label}: open loop L = C·P (dB)", x_range=w, x_axis_type="log")
+        mag.add_layout(Span(location=0, dimension="width", line_color="black", line_alpha=0.5))
+        r1 = self._line(mag, self.open_loop, "w", "db", "|L|", color)
+        deg = _fig("phase of L (deg)", x_range=w, x_axis_type="log", height=190)
+        deg.hspan(y="y", source=self.levels, line_color="black", line_alpha=0.5,
+                  line_dash="dashed")
+        r2 = self._line(deg, self.open_loop, "w", "deg", "∠L", color)
+        nyq = _fig(f"{label}: Nyquist plot of L", height=330, match_aspect=True)
+        nyq.circle(x=0, y=0, radius=1, fill_alpha=0, line_color="gray", line_dash="dotted")
+        nyq.add_layout(Span(location=0, dimension="width", line_color="gray", line_alpha=0.4))
+        nyq.add_layout(Span(location=0, dimension="height", line_color="gray", line_alpha=0.4))
+        r3 = self._line(nyq, self.open_loop, "x", "y", "ω > 0", color)
+        flip = CDSView()
+        r4 = GlyphRenderer(data_source=self.open_loop, view=flip, name="ω < 0 (mirror)",
+                           glyph=Line(x="x", y="ny", line_color=color, line_dash="dashed",
+                                      line_width=1))
+        nyq.renderers.append(r4)
+        nyq.scatter(x=[-1.0], y=[0.0], marker="x", size=12, line_width=3, color="black")
+        for f, (xc, yc) in ((mag, ("w", "db")), (deg, ("w", "deg")), (nyq, ("x", "y"))):
+            f.scatter(xc, yc, source=self.crossings, view=gain, marker="circle", size=9,
+                      fill_color="white", line_color="black", line_width=2)
+            f.scatter(xc, yc, source=self.crossings, view=phase, marker="square", size=9,
+                      fill_color="white", line_color="black", line_width=2)
+        _hover(mag, [r1], "ω", "w")
+        _hover(deg, [r2], "ω", "w")
+        mag.yaxis.axis_label = "|L| (dB)"
+        deg.yaxis.axis_label = "∠L (deg); dashed: −180° (mod 360°)"
+        deg.xaxis.axis_label = "ω (rad/s); ○ |L| = 1 (phase margin), □ ∠L = −180° (gain margin)"
+        nyq.xaxis.axis_label = "Re L (radius |L|, beyond |L| = 1: 1 + ln|L|); × −1"
+        nyq.yaxis.axis_label = "Im L"
+        for f in (mag, deg, nyq):
+            _legend(f)
+        return [mag, deg, nyq]
 
     def _build_freq(self):
         label, color, w = self.label, self.color, self.ranges["w"]
@@ -298,6 +347,11 @@ class ObserverFigures:
         if "cdm" in groups:
             for k, src in self.cdm.items():
                 src.data = res.cdm[o][k]
+        if "stability" in groups:
+            ol = res.open_loop[o]
+            _assign(self.open_loop, {**ol["curve"], "ny": -ol["curve"]["y"]})
+            self.crossings.data = ol["points"]
+            self.levels.data = {"y": ol["levels"]}
         for g in groups:
             self._marks(res, g)
 

@@ -207,6 +207,32 @@ def annotation_html(observer: str, ann: dict) -> str:
             f'style="font-size:8pt;margin:0 0 0 50px">{text}</p>')
 
 
+# -- the open loop's stability --------------------------------------------------------------
+def stability_html(observer: str, st, points: dict) -> str:
+    """The Stability tab's words under its plots: the Nyquist count and the stable gain range
+    (``twomass.LoopStability.summary``), each crossover with its margin, and how to read the
+    Nyquist plot: ``<div data-stability="<observer>">``."""
+    e = html.escape
+    lines = [st.summary()]
+    for w, db, kind in zip(points["w"], points["db"], points["kind"]):
+        if kind == "gain":
+            continue
+        k = 10 ** (-db / 20)
+        lines.append(f"□ ∠L = −180° at ω = {w:.3g} rad/s, |L| = {10 ** (db / 20):.3g}: a loop "
+                     f"gain ×{k:.3g} ({-db:.3g} dB) puts a closed-loop pole on the imaginary axis")
+    m = st.margins
+    if not math.isinf(m.phase_margin):
+        lines.append(f"○ |L| = 1 at ω = {m.omega_phase:.3g} rad/s with phase margin "
+                     f"{m.phase_margin:.4g}°" + ("" if st.stable else
+                                                 " (no margin: the loop is not stable)"))
+    lines.append("Nyquist plot: radius |L| inside the unit circle (dotted), 1 + ln|L| outside "
+                 "(the same encirclements of −1); solid ω > 0, dashed ω < 0; the arcs at "
+                 "infinity of the integrators at s = 0 are not drawn.")
+    body = "".join(f"<p>{e(t)}</p>" for t in lines)
+    return (f'<div data-stability="{e(observer)}" class="tm-stability" '
+            f'style="font-size:9pt;margin:0 0 0 50px">{body}</div>')
+
+
 # -- variants ---------------------------------------------------------------------------------
 def variants_html(data: dict, metrics) -> str:
     """The Variants table: one row per variant, per observer one column per metric.
