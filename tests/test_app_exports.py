@@ -341,10 +341,11 @@ def test_report_holds_the_figures_with_the_computed_data(report, default_case):
         for n in (f"time_{o}", f"freq_{o}", f"poles_nominal_{o}", f"poles_real_{o}"):
             assert n in names, n
     figures = [m for m in models if m.get("name") == "Figure"]
-    assert len(figures) == 14                      # 7 per observer
+    assert len(figures) == 20                      # 10 per observer (ObserverFigures.FIGURES)
     titles = {t["attributes"]["text"] for m in figures
               for t in [m["attributes"].get("title")] if isinstance(t, dict)}
     assert "fast observer: speeds" in titles and "slow observer: closed-loop poles" in titles
+    assert "fast observer: Nyquist plot of L" in titles
     sources = {m["attributes"]["name"]: m["attributes"] for m in models
                if m.get("name") == "ColumnDataSource" and m.get("attributes", {}).get("name")}
     data = sources["time_slow"]["data"]

@@ -761,13 +761,14 @@ class Run:
 
     async def button_cases(self):
         """Click each button; one that disables itself while it works is clicked again then.
-        The history's buttons (:data:`HISTORY_BUTTONS`: a click on an enabled one is a change
-        of state, not a fault) are clicked only while disabled: nothing may change, and a notice
-        must name the button."""
+        The buttons that change the state (:data:`HISTORY_BUTTONS`: a click on an enabled one
+        is a change of state, not a fault) are clicked only while disabled (or hidden): nothing
+        may change, and a notice must name the button."""
         c = self.c
         for mid in c.of_kind("button"):
             if c.text(mid) in HISTORY_BUTTONS:
-                if c.get(c.server, mid, "disabled") and c.text(mid) in ("Undo", "Redo"):
+                if c.get(c.server, mid, "disabled") or (c.text(mid) == "Back to the figure"
+                                                         and not c.get(c.server, mid, "visible")):
                     label = c.text(mid)
                     await self.case("button: click while disabled", f"button {label!r} clicked "
                                     "while disabled", [label], True,
@@ -867,7 +868,9 @@ class Run:
 
 
 #: Buttons that walk or reset the page's history (``views.HistoryView``).
-HISTORY_BUTTONS = ("Undo", "Redo", "Reset to defaults", "Reset to preset")
+#: Buttons that change the state when enabled: the history's and the paper guide's.
+HISTORY_BUTTONS = ("Undo", "Redo", "Reset to defaults", "Reset to preset", "‹ Previous",
+                   "Next ›", "Back to the figure")
 
 
 def _after(seconds: float):

@@ -142,6 +142,7 @@ def url_state(search: str) -> tuple[tm.Scenario, str]:
     q = dict(parse_qsl(search.lstrip("?"), keep_blank_values=True))
     view = q.pop("view", "both")
     q.pop("annotations", None)             # what only the page shows
+    q.pop("figure", None)
     kw = {}
     for k, v in q.items():
         if k in ("reference_path",):

@@ -14,6 +14,7 @@ from .compat import guard_client_changes, skip_server_debounce
 from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
+from .guide import GuideView
 from .layout import FLOW_CSS, PLOTS_FIRST_CSS, touch
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
                      gains_rows, stability_html, table_pane)
@@ -162,7 +163,8 @@ class ObserverColumn(pn.viewable.Viewer):
 
 
 class CompareView(pn.viewable.Viewer):
-    """The fast and the slow observer side by side; both show the same tab, and zoom together.
+    """The fast and the slow observer side by side; both show the same tab, and zoom together;
+    above them the paper's figures to follow (:class:`~.guide.GuideView`) and the verdict.
 
     The view switch (``state.view``) only shows or hides a column: nothing is recomputed.
     """
@@ -174,6 +176,7 @@ class CompareView(pn.viewable.Viewer):
         self.ranges = RangeFitter(ranges)
         self.columns = {o: ObserverColumn(store, o, ranges) for o in OBSERVERS}
         self.verdict = VerdictView(store)
+        self.guide = GuideView(store)
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
@@ -219,7 +222,7 @@ class CompareView(pn.viewable.Viewer):
         # the observers side by side (one above the other on a narrow screen), between the
         # verdict's line and its table
         return pn.Column(
-            self.verdict.summary,
+            self.guide, self.verdict.summary,
             pn.Row(*self.columns.values(), sizing_mode="stretch_width", stylesheets=[FLOW_CSS]),
             self.verdict, sizing_mode="stretch_width")
 

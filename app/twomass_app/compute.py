@@ -36,6 +36,7 @@ class Results:
     stability: dict = field(default_factory=dict)  # observer -> twomass.LoopStability
     open_loop: dict = field(default_factory=dict)  # observer -> open_loop_data(): Bode, Nyquist
     shortfall: str = ""                            # why the torque limit cannot hold the load
+    facts: dict = field(default_factory=dict)      # observer -> design numbers of the captions
 
 
 def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
@@ -213,6 +214,7 @@ def compute_scenarios(scen: dict) -> Results:
     res.marks = {"omega_a": real.omega_a, "omega_r": real.omega_r,
                  "torque_limit": base.torque_limit}
     res.shortfall = tm.torque_shortfall(base)
+    res.facts["disturbance_time"] = base.disturbance_time
     pi_loop = _loop(scen["pi"])
     pi_fr = pi_loop.frequency_response(w, ("ref_to_omega_L", "load_to_omega_L"))
     pi_sim = tm.simulate(scen["pi"])
@@ -260,6 +262,8 @@ def compute_scenarios(scen: dict) -> Results:
         res.verdict[o] = f"{kind} {lin} (max Re = {worst:.3g}); nonlinear simulation {nl}"
         max_re[o] = worst
         res.annotations[o] = annotate(sim)
+        res.facts[o] = ({"K": design.K, "H": design.H} if o == "fast" else
+                        {"r": design.r, "gamma": tuple(design.gamma)})
         res.reasons[o] = reason(o, design, base.inertia_ratio)
         res.reasons[o + "_load"] = reason(o, design, base.inertia_ratio, load=True)
     res.comparison = tm.compare_observers(res.metrics["fast"], res.metrics["slow"],

@@ -18,14 +18,16 @@ import param
 import twomass as tm
 from twomass.scenario import BOUNDS
 
+from .paper_figures import KEYS as FIGURE_KEYS
+
 VIEWS = ("both", "fast", "slow")
 #: The time responses' annotations (the metrics marked on the speed plots): shown or not.
 ANNOTATIONS = ("on", "off")
 _DEFAULT = tm.Scenario()
 #: Query keys, in URL order: the Scenario fields (minus observer), then what only the page
-#: shows (:data:`PAGE_KEYS`: the view, the annotations).
+#: shows (:data:`PAGE_KEYS`: the view, the annotations, the paper's figure followed).
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
-PAGE_KEYS = ("view", "annotations")
+PAGE_KEYS = ("view", "annotations", "figure")
 QUERY_KEYS = FIELDS + PAGE_KEYS
 MAX_NOTICE_VALUE = 40
 #: Longest number text a link may hold (a float needs at most ~25 characters).
@@ -42,7 +44,8 @@ _NUMBER = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|inf|infinity|nan)",
 #: and the CLI (up to twomass.simulate.MAX_STEPS); a state that needs more has a shorter t_end.
 MAX_RUN_STEPS = 100_000
 #: The text fields and their choices (the view and the Scenario's).
-_CHOICES = {"view": VIEWS, "annotations": ANNOTATIONS, **tm.scenario.CHOICES}
+_CHOICES = {"view": VIEWS, "annotations": ANNOTATIONS, "figure": FIGURE_KEYS,
+            **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
 
@@ -117,6 +120,8 @@ class DashboardState(param.Parameterized):
     view = param.Selector(default="both", objects=list(VIEWS), label="Show")
     annotations = param.Selector(default="on", objects=list(ANNOTATIONS), label="Annotations",
                                  doc="The metrics marked on the speed plots")
+    figure = param.Selector(default="none", objects=list(FIGURE_KEYS), label="Paper figure",
+                            doc="The paper's simulation figure followed (its caption shown)")
 
     def scenario(self, observer: str = "fast") -> tm.Scenario:
         """The twomass.Scenario of this state for one observer (may raise ValueError)."""

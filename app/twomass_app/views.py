@@ -68,7 +68,8 @@ class NoticeView(pn.viewable.Viewer):
 
 
 CUSTOM = "custom"
-_DEFAULTS = {k: getattr(tm.Scenario(), k) for k in FIELDS}
+#: Every field's default (the paper's Fig. 13 setting).
+DEFAULTS = {k: getattr(tm.Scenario(), k) for k in FIELDS}
 #: Presets: complete states, each the defaults (the paper's Figs. 13-15) with a few changes.
 PRESETS = {
     "Paper R0 = 0.2": dict(inertia_ratio=0.2),
@@ -82,7 +83,7 @@ PRESETS = {
 
 def preset_values(name: str) -> dict:
     """Every field of a preset (the defaults with the preset's changes)."""
-    return {**_DEFAULTS, **PRESETS[name]}
+    return {**DEFAULTS, **PRESETS[name]}
 
 
 def matching_preset(values: dict) -> str:
