@@ -15,7 +15,7 @@ from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .guide import GuideView
-from .layout import FLOW_CSS, PLOTS_FIRST_CSS, touch
+from .layout import FIRST_LAST_CSS, FLOW_CSS, PLOTS_FIRST_CSS, touch
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
                      gains_rows, stability_html, table_pane)
 
@@ -219,12 +219,12 @@ class CompareView(pn.viewable.Viewer):
                 column.push()
 
     def __panel__(self):
-        # the observers side by side (one above the other on a narrow screen), between the
-        # verdict's line and its table
+        # the paper guide, then the observers side by side (one above the other on a narrow
+        # screen, where the guide goes last) between the verdict's line and its table
         return pn.Column(
             self.guide, self.verdict.summary,
             pn.Row(*self.columns.values(), sizing_mode="stretch_width", stylesheets=[FLOW_CSS]),
-            self.verdict, sizing_mode="stretch_width")
+            self.verdict, sizing_mode="stretch_width", stylesheets=[FIRST_LAST_CSS])
 
 
 def _with_legend(fig):

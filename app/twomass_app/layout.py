@@ -70,6 +70,13 @@ PLOTS_FIRST_CSS = f"""{_NARROW} {{
 }}"""
 
 
+#: A column whose first child (the paper guide above the Compare tab) goes last on a narrow
+#: screen, after the plots.
+FIRST_LAST_CSS = f"""{_NARROW} {{
+  :host > div:first-of-type {{ order: 1; }}
+}}"""
+
+
 def touch(widget):
     """``widget`` with :data:`TOUCH_CSS` among its stylesheets (returned)."""
     widget.stylesheets = [*widget.stylesheets, TOUCH_CSS]
