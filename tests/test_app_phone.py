@@ -92,7 +92,9 @@ def test_phone_shows_one_column_with_full_width_plots_on_the_first_screen(contex
     b = _boxes(page)
     assert b["meta"] == "width=device-width, initial-scale=1"
     assert b["scrollWidth"] <= b["innerWidth"] == PHONE["width"]
-    assert [d["text"] for d in b["drawer"]] == ["Parameters"]
+    cards = [d["text"] for d in b["drawer"]]    # the drawer, and the tables' folding cards
+    assert cards[0] == "Parameters" and set(cards[1:]) <= {
+        "Gains, margins and metrics", "Which observer does better, metric by metric"}, cards
     figs = b["figures"]
     assert len(figs) == 4, figs                 # both observers' speeds and torques
     for f in figs:                              # full width (the toolbar is inside the box)

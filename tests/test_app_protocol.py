@@ -100,12 +100,12 @@ APP_CASES = [
     ("Slider", "Load inertia error", "value", 0.7, "Load inertia error", 0.2),
     ("Slider", "Inertia ratio R0", "value", 400.0, "Inertia ratio R0 (log scale)", 0.0),
     ("Slider", "Inertia ratio R0", "value", NINF, "Inertia ratio R0 (log scale)", 0.0),
-    ("Slider", "Simulated time", "value", 10.0, "Simulated time", 50.0),   # load step at 25
-    ("Slider", "Controller sample time", "value", -0.01, "Controller sample time", 0.0),
-    ("Slider", "slow observer r", "value", 3.0, "slow observer r", 2.0),   # disabled: r = p
+    ("Slider", "Simulated time", "value", 10.0, "Simulated time (s)", 50.0),   # load step at 25
+    ("Slider", "Controller sample time", "value", -0.01, "Controller sample time (s)", 0.0),
+    ("Slider", "slow observer r", "value", 3.0, "slow observer r (× J_M0)", 2.0),   # disabled: r = p
     ("Slider", "fast design H", "value", 2.0, "fast design H", 0.8 * math.sqrt(5)),   # disabled
-    ("Spinner", "J_M + J_L", "value", None, "J_M + J_L", 1.0),
-    ("Spinner", "Shaft stiffness K_s", "value", NAN, "Shaft stiffness K_s", 1.0),
+    ("Spinner", "J_M + J_L", "value", None, "J_M + J_L (kg m²)", 1.0),
+    ("Spinner", "Shaft stiffness K_s", "value", NAN, "Shaft stiffness K_s (N m/rad)", 1.0),
     ("Spinner", "Target γ2", "value", NAN, "Target γ2", 2.0),
     ("Spinner", "Target γ1", "value", 1e200, "Target γ1", 2.5),
     ("Spinner", "Target γ3", "value", 0.5, "Target γ3", 2.0),

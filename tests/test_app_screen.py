@@ -143,6 +143,7 @@ def url_state(search: str) -> tuple[tm.Scenario, str]:
     view = q.pop("view", "both")
     q.pop("annotations", None)             # what only the page shows
     q.pop("figure", None)
+    q.pop("presentation", None)
     kw = {}
     for k, v in q.items():
         if k in ("reference_path",):
@@ -486,7 +487,18 @@ def controls_mismatches(page_state, scen: tm.Scenario) -> list[str]:
         why = numbers_differ(s["value"] or "", [want])
         if why:
             bad.append(f"slider {prefix!r}: {why}")
-    for label, want in (("J_M + J_L", scen.J_total), ("Shaft stiffness K_s", scen.K_s),
+    # the typed entry beside each slider shows the same value (a model error in %)
+    for prefix, want in direct.items():
+        typed = [v for k, v in inputs.items() if k.startswith(prefix) and "type a value" in k]
+        if len(typed) != 1:
+            bad.append(f"typed entry of {prefix!r}: {len(typed)} found ({list(inputs)})")
+            continue
+        scale = 100.0 if prefix.endswith("error") else 1.0
+        why = numbers_differ(typed[0], [want * scale])
+        if why and not (typed[0] and float(typed[0]) == want * scale):
+            bad.append(f"typed entry of {prefix!r}: {why}")
+    for label, want in (("J_M + J_L (kg m²)", scen.J_total),
+                        ("Shaft stiffness K_s (N m/rad)", scen.K_s),
                         ("Target γ1", scen.gamma1), ("Target γ2", scen.gamma2),
                         ("Target γ3", scen.gamma3)):
         got = inputs.get(label)

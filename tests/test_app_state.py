@@ -57,9 +57,9 @@ def _assert_valid(state):
 # =====================================================================================
 def test_state_has_one_parameter_per_scenario_field_plus_the_page_keys(state_mod):
     params = [p for p in state_mod.DashboardState.param if p != "name"]
-    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations", "figure"))
+    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation"))
     assert state_mod.FIELDS == SCENARIO_FIELDS
-    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations", "figure")
+    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation")
 
 
 def test_state_defaults_are_scenario_defaults(state_mod):
@@ -111,6 +111,7 @@ def _value_strategies():
             strat[name] = _floats(name)
     strat["view"] = st.sampled_from(["both", "fast", "slow"])
     strat["annotations"] = st.sampled_from(["on", "off"])
+    strat["presentation"] = st.sampled_from(["off", "on"])
     strat["figure"] = st.sampled_from(["none", "14a", "14b", "14c", "14d", "15a", "15b", "15c",
                                        "15d"])
     return st.fixed_dictionaries(strat)
@@ -123,6 +124,7 @@ def test_to_query_default_holds_every_key_in_order(state_mod):
     d = dict(pairs)
     assert d["torque_limit"] == "1.2" and d["slow_r"] == "p" and d["anti_windup"] == "false"
     assert d["view"] == "both" and d["annotations"] == "on" and d["figure"] == "none"
+    assert d["presentation"] == "off"
 
 
 def test_special_values_in_query(state_mod):
@@ -175,6 +177,8 @@ BAD_CASES = [
     ("anti_windup=maybe&err_JL=0.3", ["anti_windup"], dict(anti_windup=False, err_JL=0.3)),
     ("annotations=maybe&err_JL=0.3", ["annotations", "on, off"],
      dict(annotations="on", err_JL=0.3)),
+    ("presentation=yes&err_JL=0.3", ["presentation", "off, on"],
+     dict(presentation="off", err_JL=0.3)),
     ("figure=16z&err_JL=0.3", ["figure", "none, 14a, 14b"], dict(figure="none", err_JL=0.3)),
     ("figure=14A&inertia_ratio=0.2", ["figure"], dict(figure="none", inertia_ratio=0.2)),
     ("slow_r=abc&err_JL=0.3", ["slow_r"], dict(slow_r=None, err_JL=0.3)),
@@ -204,6 +208,7 @@ GOOD_CASES = [
     ("annotations=off&err_JL=0.3", dict(annotations="off", err_JL=0.3)),
     # a figure by link keeps the link's fields (its caption lists what differs)
     ("figure=15c&err_JL=0.3", dict(figure="15c", err_JL=0.3, inertia_ratio=1.0)),
+    ("presentation=on&view=slow", dict(presentation="on", view="slow")),
     ("t_end=20&disturbance_time=10", dict(t_end=20.0, disturbance_time=10.0)),
     ("inertia_ratio=0.2&err_JL=-0.3&backlash=0.02&torque_limit=off&view=both",
      dict(inertia_ratio=0.2, err_JL=-0.3, backlash=0.02, torque_limit=math.inf, view="both")),

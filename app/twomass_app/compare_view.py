@@ -15,7 +15,8 @@ from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .guide import GuideView
-from .layout import FIRST_LAST_CSS, FLOW_CSS, PLOTS_FIRST_CSS, touch
+from .layout import (FIRST_LAST_CSS, FLOW_CSS, PLOTS_FIRST_CSS, PRESENT_ORDER_CSS,
+                     TABS_WRAP_CSS, TOUCH_CSS, touch)
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
                      gains_rows, stability_html, table_pane)
 
@@ -25,6 +26,7 @@ SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagr
 def guarded_tabs(tabs, store, label="Tabs"):
     """``tabs`` refusing an index out of range from the browser (a notice names ``label``),
     handling a switch at once (not after Panel's 50 ms), with touch-sized headers on a phone."""
+    tabs.stylesheets = [*tabs.stylesheets, TABS_WRAP_CSS]
     return guard_client_changes(skip_server_debounce(touch(tabs)), lambda prop, raw: store.refuse(
         label, refusal(prop, raw, f"is not a tab (0 to {len(tabs) - 1})")))
 
@@ -59,6 +61,9 @@ class VerdictView(pn.viewable.Viewer):
         super().__init__(**params)
         self.summary = table_pane(name="verdict_summary")
         self.table = table_pane(name="verdict_table")
+        self.card = pn.Card(self.table, title="Which observer does better, metric by metric",
+                            collapsed=store.state.presentation == "on", name="verdict_card",
+                            sizing_mode="stretch_width", stylesheets=[TOUCH_CSS])
         store.param.watch(lambda event: self._show(event.new), "results")
         self._show(store.results)
 
@@ -69,7 +74,7 @@ class VerdictView(pn.viewable.Viewer):
         self.table.object = comparison_html(res.comparison, res.reasons)
 
     def __panel__(self):
-        return self.table
+        return self.card
 
 
 class ObserverColumn(pn.viewable.Viewer):
@@ -101,7 +106,13 @@ class ObserverColumn(pn.viewable.Viewer):
         self.stability_text = table_pane(name=f"stability_{observer}")
         self._pending = set(GROUPS)         # groups whose data is not sent yet
         self.ready = False                  # the time responses are not in the page yet
-        self.layout = pn.Column(self.gains, self.tabs, sizing_mode="stretch_width",
+        presenting = store.state.presentation == "on"
+        self.figs.presenting = presenting                     # then by present()
+        # the table folds (folded in presentation mode)
+        self.gains_card = pn.Card(self.gains, title="Gains, margins and metrics",
+                                  collapsed=presenting, sizing_mode="stretch_width",
+                                  name=f"gains_card_{observer}", stylesheets=[TOUCH_CSS])
+        self.layout = pn.Column(self.gains_card, self.tabs, sizing_mode="stretch_width",
                                 visible=self.shown, stylesheets=[PLOTS_FIRST_CSS])
 
     @property
@@ -122,7 +133,7 @@ class ObserverColumn(pn.viewable.Viewer):
         if not box.objects:
             parts = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
             if group == "time":                 # legend, speeds, the annotations' words, ...
-                parts.insert(2, self.caption)
+                parts.insert(4 if self.figs.presenting else 2, self.caption)
             elif group == "stability":          # the plots, then what they say
                 parts.append(self.stability_text)
             box.objects = parts
@@ -150,6 +161,16 @@ class ObserverColumn(pn.viewable.Viewer):
         if "stability" in groups and o in res.stability:
             self.stability_text.object = stability_html(o, res.stability[o],
                                                         res.open_loop[o]["points"])
+
+    def present(self, on: bool) -> None:
+        """Presentation mode on or off: the figures' fonts and heights, the table folded, the
+        annotations' words below the torque plot (call inside ``pn.io.hold()``)."""
+        self.figs.present(on)
+        self.gains_card.collapsed = on
+        box = self.boxes["time"]
+        if box.objects:
+            rest = [x for x in box.objects if x is not self.caption]
+            box.objects = rest[:4 if on else 2] + [self.caption] + rest[4 if on else 2:]
 
     def annotate(self) -> None:
         """The annotations switched on or off (nothing is recomputed)."""
@@ -182,6 +203,7 @@ class CompareView(pn.viewable.Viewer):
         store.param.watch(self._on_results, "results")
         store.state.param.watch(self._on_view, "view")
         store.state.param.watch(self._on_annotations, "annotations")
+        store.state.param.watch(self._on_presentation, "presentation")
         if store.results is not None:
             self._on_results()
 
@@ -212,6 +234,14 @@ class CompareView(pn.viewable.Viewer):
         for column in self.columns.values():
             column.annotate()
 
+    def _on_presentation(self, *events) -> None:
+        on = self.store.state.presentation == "on"
+        with pn.io.hold():
+            for column in self.columns.values():
+                column.present(on)
+            self.verdict.card.collapsed = on
+            self.panel.stylesheets = [FIRST_LAST_CSS] + ([PRESENT_ORDER_CSS] if on else [])
+
     def _on_view(self, *events) -> None:
         with pn.io.hold():
             for column in self.columns.values():
@@ -221,14 +251,24 @@ class CompareView(pn.viewable.Viewer):
     def __panel__(self):
         # the paper guide, then the observers side by side (one above the other on a narrow
         # screen, where the guide goes last) between the verdict's line and its table
-        return pn.Column(
-            self.guide, self.verdict.summary,
-            pn.Row(*self.columns.values(), sizing_mode="stretch_width", stylesheets=[FLOW_CSS]),
-            self.verdict, sizing_mode="stretch_width", stylesheets=[FIRST_LAST_CSS])
+        return self.panel
+
+    @property
+    def panel(self) -> pn.Column:
+        """The tab's layout (made once)."""
+        if getattr(self, "_panel", None) is None:
+            on = self.store.state.presentation == "on"
+            self._panel = pn.Column(
+                self.guide, self.verdict.summary,
+                pn.Row(*self.columns.values(), sizing_mode="stretch_width",
+                       stylesheets=[FLOW_CSS]),
+                self.verdict, sizing_mode="stretch_width",
+                stylesheets=[FIRST_LAST_CSS] + ([PRESENT_ORDER_CSS] if on else []))
+        return self._panel
 
 
 def _with_legend(fig):
     legend = legend_html(fig)
     if "<svg" not in legend:       # no named lines (the pole map keeps its Bokeh legend)
         return [fig]
-    return [pn.pane.HTML(legend, margin=(0, 10, -6, 50)), fig]
+    return [pn.pane.HTML(legend, margin=(0, 10, 0, 50)), fig]

@@ -20,6 +20,7 @@ state's parameter itself. The cross-field check (:func:`state.settle`) is the st
 """
 from __future__ import annotations
 
+import html
 import math
 import numbers
 
@@ -28,10 +29,16 @@ import param
 from bokeh.models import CustomJSTickFormatter
 
 from .compat import guard_client_changes, skip_server_debounce
+from .glossary import CONTROLS
 from .layout import touch
 from .state import check_value, same, value_text
 
-SLIDER_WIDTH = 290
+SLIDER_WIDTH = 200
+#: Width (px) of the typed entry beside a slider.
+TYPED_WIDTH = 78
+#: The typed entry's label is for screen readers only (the slider's title names it on screen).
+_TYPED_CSS = """label { position: absolute !important; width: 1px; height: 1px; overflow: hidden;
+                        clip: rect(0 0 0 0); white-space: nowrap; }"""
 
 #: The slider's value text: ``decimals`` digits after the point, or 3 significant digits in
 #: scientific notation for values that would show as 0 or as a long number.
@@ -122,6 +129,23 @@ class Formats:
         return self._made["log"]
 
 
+_HELP_CSS = """
+.tm-help { display: inline-block; width: 16px; height: 16px; border-radius: 8px;
+           border: 1px solid #6b6b6b; color: #3b3b3b; font: 11px/14px sans-serif;
+           text-align: center; cursor: help; }
+.tm-help:focus-visible { outline: 2px solid #0072b5; outline-offset: 2px; }
+"""
+
+
+def help_icon(text: str) -> pn.pane.HTML:
+    """A "?" with the hover help of a control (its ``title``; read as its label by screen
+    readers, and focusable, so a keyboard reaches it too)."""
+    e = html.escape(text)
+    return pn.pane.HTML(f'<span class="tm-help" role="img" tabindex="0" aria-label="{e}" '
+                        f'title="{e}">?</span>', width=18, margin=(26, 0, 0, 0),
+                        stylesheets=[_HELP_CSS], disable_math=True)
+
+
 def _guard(store, widget, label: str, check=None, field: str | None = None):
     """Handle the widget's changes at once, and refuse at the websocket what it cannot take
     (a notice names the control, why, and the value ``field`` keeps)."""
@@ -152,8 +176,8 @@ def plain(store, name: str, **kw):
     else:
         lo, hi = p.bounds
         widget = pn.widgets.FloatInput.from_param(p, label=label, start=lo, end=hi, **kw)
-    if "description" in widget.param:        # no tooltip from the parameter's doc
-        widget.description = None
+    if "description" in widget.param:        # the glossary's help, not the parameter's doc
+        widget.description = CONTROLS.get(name)
     return _guard(store, widget, label, lambda v: _checked(name, v), name)
 
 
@@ -190,6 +214,47 @@ class _Composite(pn.viewable.Viewer):
         self.store.refuse(self.label, message)
         self.show()
 
+    # -- the typed entry beside the slider ----------------------------------------------------
+    def _typed(self, step: float, scale: float = 1.0):
+        """A number box beside the slider for typing a value (``scale``: shown = field ×
+        scale, 100 for a model error in %); its label is read by screen readers only."""
+        self._scale = scale
+        unit = " in %" if scale == 100.0 else ""
+        box = pn.widgets.FloatInput(label=f"{self.label}: type a value{unit}", step=step * scale,
+                                    width=TYPED_WIDTH, margin=(22, 5, 5, 0),
+                                    stylesheets=[_TYPED_CSS])
+
+        def check(v):
+            if not _finite(v):
+                raise ValueError(f"{v!r} is not a finite number")
+            return _checked(self.field, float(v) / scale)
+
+        self.typed = self._watch(box, self._typed_changed, check=check)
+        return self.typed
+
+    def _typed_changed(self, v) -> None:
+        if not _finite(v):
+            self._refused(f"{v!r} is not a number")
+        elif self.typed.disabled:
+            self._refused(f"{v!r} refused: the value is the design's (or off) while the "
+                          "checkbox is checked")
+        else:
+            self._set(clean(float(v) / self._scale))
+
+    def _show_typed(self, value, disabled: bool = False) -> None:
+        """Put ``value`` (the field's, or the value in use) in the typed box."""
+        if getattr(self, "typed", None) is None:
+            return
+        shown = None if value is None or not math.isfinite(value) else clean(value * self._scale)
+        changes = {k: v for k, v in (("value", shown), ("disabled", disabled))
+                   if not same(getattr(self.typed, k), v)}
+        if changes:
+            self.typed.param.update(**changes)
+
+    def _with_typed(self, slider):
+        """The slider, its typed entry and its hover help (:func:`help_icon`) in a row."""
+        return pn.Row(slider, self.typed, help_icon(CONTROLS.get(self.field, "")), margin=0)
+
     def show(self) -> None:
         """Put the field's value (or, for a design default, the value in use) on the widgets."""
         self._quiet = True
@@ -221,13 +286,16 @@ class FieldSlider(_Composite):
             format=formats.percent() if name in PERCENT else formats.value(DECIMALS[name]),
             value=value, width=SLIDER_WIDTH),
             lambda v: self._set(clean(v)), check=lambda v: _checked(name, v))
+        self._typed(p.step, 100.0 if name in PERCENT else 1.0)
         self.show()
 
     def _show(self):
-        show_on_slider(self.widget, getattr(self.store.state, self.field), self.soft)
+        value = getattr(self.store.state, self.field)
+        show_on_slider(self.widget, value, self.soft)
+        self._show_typed(value)
 
     def __panel__(self):
-        return self.widget
+        return self._with_typed(self.widget)
 
 
 class LogSlider(_Composite):
@@ -241,15 +309,19 @@ class LogSlider(_Composite):
             label=self.label, start=self.soft[0], end=self.soft[1], step=step,
             format=formats.log(), value=math.log10(getattr(store.state, name)),
             width=SLIDER_WIDTH), self._changed, check=_finite_number)
+        self._typed(0.01)
+        self.show()
 
     def _changed(self, v):
         self._set(float(f"{10 ** min(max(float(v), -300.0), 300.0):.3g}"))
 
     def _show(self):
-        show_on_slider(self.widget, math.log10(getattr(self.store.state, self.field)), self.soft)
+        value = getattr(self.store.state, self.field)
+        show_on_slider(self.widget, math.log10(value), self.soft)
+        self._show_typed(value)
 
     def __panel__(self):
-        return self.widget
+        return self._with_typed(self.widget)
 
 
 class OptionalNumber(_Composite):
@@ -272,6 +344,7 @@ class OptionalNumber(_Composite):
             value=self.soft[0] if value is None else min(max(value, self.soft[0]), self.soft[1]),
             disabled=value is None, width=SLIDER_WIDTH), self._slider_changed,
             check=lambda v: _checked(name, v))
+        self._typed(p.step)
         store.param.watch(lambda event: self.show(), "in_use")
         self.show()
 
@@ -298,9 +371,10 @@ class OptionalNumber(_Composite):
         self.slider.disabled = auto
         if shown is not None:
             show_on_slider(self.slider, shown, self.soft)
+        self._show_typed(shown, disabled=auto)
 
     def __panel__(self):
-        return pn.Column(self.auto, self.slider, margin=0)
+        return pn.Column(self.auto, self._with_typed(self.slider), margin=0)
 
 
 class LimitOrOff(_Composite):
@@ -319,6 +393,7 @@ class LimitOrOff(_Composite):
             label=self.label, start=self.soft[0], end=self.soft[1], step=p.step,
             format=formats.value(DECIMALS[name]), value=self._parked, disabled=off,
             width=SLIDER_WIDTH), self._slider_changed, check=_finite_number)
+        self._typed(p.step)
         self.show()
 
     def _off_changed(self, off):
@@ -348,9 +423,10 @@ class LimitOrOff(_Composite):
             self._parked = value
         elif not same(self.slider.value, self._parked):   # a value sent to the off slider
             self.slider.value = self._parked
+        self._show_typed(None if off else value, disabled=off)
 
     def __panel__(self):
-        return pn.Column(self.off, self.slider, margin=0)
+        return pn.Column(self.off, self._with_typed(self.slider), margin=0)
 
 
 def _finite_number(v):
@@ -385,7 +461,7 @@ class ControlsView(pn.viewable.Viewer):
         c["torque_limit"] = LimitOrOff(store, f)
         c["slow_r"] = OptionalNumber(store, f, "slow_r",
                                      auto_label="slow r = p = 1 + R0 (eq. 38)",
-                                     label="slow observer r")
+                                     label="slow observer r (× J_M0)")
         c["fast_H"] = OptionalNumber(store, f, "fast_H",
                                      auto_label="H from the indices (Hori: 0.8√5 = 1.789)",
                                      label="fast design H")
@@ -398,6 +474,8 @@ class ControlsView(pn.viewable.Viewer):
                                     options={"PI": "pi", "I-P (no PI zero)": "ip"})
         c["view"] = plain(store, "view")
         c["annotations"] = plain(store, "annotations")
+        c["presentation"] = plain(store, "presentation",
+                                  options={"normal": "off", "presentation": "on"})
         self.items = c
         for w in self.widgets():
             touch(w)                   # 40 px touch targets on a phone
@@ -406,7 +484,8 @@ class ControlsView(pn.viewable.Viewer):
         """Every widget of the controls (a composite's two included)."""
         out = []
         for c in self.items.values():
-            out += [w for w in (getattr(c, k, None) for k in ("widget", "auto", "off", "slider"))
+            out += [w for w in (getattr(c, k, None) for k in ("widget", "auto", "off", "slider",
+                                                               "typed"))
                     if w is not None] if isinstance(c, _Composite) else [c]
         return out
 

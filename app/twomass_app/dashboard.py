@@ -30,13 +30,15 @@ from . import theory
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .jobs import in_turns
-from .layout import FLOW_CSS, HEADER_CSS, drawer
+from .layout import FLOW_CSS, HEADER_CSS, PRESENT_CSS, drawer
 from .robustness_view import RobustnessView
 from .startup import COLLECTOR
 from .store import Store
 from .views import (BusyView, ExportView, HistoryView, NoticeView, PageLink, PresetView,
                     UploadGuard, VariantsView)
 
+#: Widths (px) of the controls' drawer, open and folded (its title only).
+DRAWER_PX, DRAWER_FOLDED_PX = 330, 150
 MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
 #: Name of the page's hidden mark model while the page is built, and once it is complete
 #: (tests and benchmarks wait for it: ``Bokeh.documents[0].get_model_by_name("page_built")``).
@@ -158,13 +160,39 @@ class Dashboard(pn.viewable.Viewer):
         if "Robustness map" in self.views:
             self.views["Robustness map"].close()
 
+    def _on_presentation(self, *events) -> None:
+        """Presentation mode on or off: the page's text sizes (:data:`.layout.PRESENT_CSS`)
+        and the controls' drawer folded (the Compare tab follows on its own)."""
+        on = self.state.presentation == "on"
+        with pn.io.hold():
+            self.page.stylesheets = [PRESENT_CSS] if on else []
+            self.drawer.collapsed = on
+
+    def _on_drawer(self, event) -> None:
+        """A folded drawer is narrow (its title only): the tabs get the width."""
+        self.drawer.width = DRAWER_FOLDED_PX if event.new else DRAWER_PX
+
     def __panel__(self):
-        header = pn.Row(pn.pane.Markdown("## twomass — fast vs slow disturbance observer",
-                                         margin=(0, 10)),
-                        self.controls.items["view"], self.preset, self.history, self.link,
-                        self.busy, self.carrier, sizing_mode="stretch_width",
-                        stylesheets=[HEADER_CSS])
-        # on a narrow screen (layout.NARROW_PX) the drawer is above the tabs, both full width
-        body = pn.Row(drawer(*self.controls_boxes, width=330), self.main_tabs,
-                      sizing_mode="stretch_width", stylesheets=[FLOW_CSS])
-        return pn.Column(header, self.notice, body, sizing_mode="stretch_width")
+        return self.page
+
+    @property
+    def page(self) -> pn.Column:
+        """The page's layout (made once)."""
+        if getattr(self, "_page", None) is None:
+            c = self.controls.items
+            header = pn.Row(pn.pane.Markdown("### twomass: fast vs slow observer",
+                                             margin=(0, 10)),
+                            c["view"], self.preset, self.history, c["presentation"], self.link,
+                            self.busy, self.carrier, sizing_mode="stretch_width",
+                            stylesheets=[HEADER_CSS])
+            on = self.state.presentation == "on"
+            self.drawer = drawer(*self.controls_boxes, width=DRAWER_FOLDED_PX if on else DRAWER_PX)
+            self.drawer.collapsed = on
+            self.drawer.param.watch(self._on_drawer, "collapsed")
+            self.state.param.watch(self._on_presentation, "presentation")
+            # on a narrow screen (layout.NARROW_PX) the drawer is above the tabs, full width
+            body = pn.Row(self.drawer, self.main_tabs, sizing_mode="stretch_width",
+                          stylesheets=[FLOW_CSS])
+            self._page = pn.Column(header, self.notice, body, sizing_mode="stretch_width",
+                                   stylesheets=[PRESENT_CSS] if on else [])
+        return self._page

@@ -75,7 +75,8 @@ def legend_html(fig) -> str:
                      f'<svg width="26" height="8"><line x1="0" y1="4" x2="26" y2="4" '
                      f'stroke="{color}" stroke-width="{width}" stroke-dasharray="{_DASH.get(dash, dash)}"/>'
                      f'</svg> {html.escape(label)}</span>')
-    return f'<div style="font-size:8pt;line-height:1.6">{"".join(items)}</div>'
+    return (f'<div class="tm-legend" style="font-size:var(--tm-note-font, 8pt);line-height:1.6">'
+            f'{"".join(items)}</div>')
 
 
 def _hover(f, renderers, xname, xcol):
@@ -87,6 +88,26 @@ def _legend(f):
     """Minor ticks off: fewer visuals to look up and draw on every paint."""
     for axis in f.axis:
         axis.minor_tick_line_color = None
+
+
+#: Font sizes of the figures (title, axis labels, tick labels, a Bokeh legend's labels):
+#: normal (Bokeh's defaults; the pole map's legend 8pt) and in presentation mode.
+FONTS = {False: ("13px", "13px", "11px", "8pt"), True: ("19px", "16px", "16px", "16px")}
+#: Heights (px) of the speed and torque figures: normal, and in presentation mode (both
+#: observers' two figures on a 1366 x 768 screen).
+TIME_HEIGHT = {False: 230, True: 215}
+
+
+def _style(fig, presenting: bool) -> None:
+    """A figure's fonts for normal or presentation mode."""
+    title, label, tick, legend = FONTS[presenting]
+    if fig.title is not None:
+        fig.title.text_font_size = title
+    for axis in fig.axis:
+        axis.axis_label_text_font_size = label
+        axis.major_label_text_font_size = tick
+    for lg in fig.legend:
+        lg.label_text_font_size = legend
 
 
 def _member(group, k):
@@ -124,6 +145,7 @@ class ObserverFigures:
                                           data={"x": [], "y": [], "marker": []})
         self.marks, self.limits, self.annotation_marks = [], [], {}
         self.show_annotations = True
+        self.presenting = False
         self._figs: dict[str, list] = {}
         self._views: dict[int, CDSView] = {}      # id(source) -> the view its lines share
         self._res = None
@@ -147,9 +169,25 @@ class ObserverFigures:
         """
         if group not in self._figs:
             self._figs[group] = getattr(self, f"_build_{group}")()
+            if self.presenting:
+                self._present(group)
             if self._res is not None:
                 self._marks(self._res, group)
         return self._figs[group]
+
+    def present(self, on: bool) -> None:
+        """Presentation mode on or off for every built figure and those built later (call
+        inside ``pn.io.hold()``)."""
+        self.presenting = bool(on)
+        for group in self._figs:
+            self._present(group)
+
+    def _present(self, group: str) -> None:
+        for fig in self._figs[group]:
+            _style(fig, self.presenting)
+        if group == "time":
+            for fig in self._figs[group]:
+                fig.height = TIME_HEIGHT[self.presenting]
 
     def built(self, group: str) -> bool:
         """Whether the figures of ``group`` exist (are, or were, in a document)."""
@@ -197,6 +235,7 @@ class ObserverFigures:
         _hover(mag, [r1], "ω", "w")
         _hover(deg, [r2], "ω", "w")
         mag.yaxis.axis_label = "|L| (dB)"
+        mag.xaxis.axis_label = "ω (rad/s)"
         deg.yaxis.axis_label = "∠L (deg); dashed: −180° (mod 360°)"
         deg.xaxis.axis_label = "ω (rad/s); ○ |L| = 1 (phase margin), □ ∠L = −180° (gain margin)"
         nyq.xaxis.axis_label = "Re L (radius |L|, beyond |L| = 1: 1 + ln|L|); × −1"
@@ -223,6 +262,9 @@ class ObserverFigures:
                 self.marks.append((name, s))
             _legend(f)
         mag.xaxis.axis_label = "ω (rad/s); dashed ω_a, dotted ω_r"
+        mag.yaxis.axis_label = "|ω_M / T_M'| (dB re 1 rad/s per N m)"
+        phase.xaxis.axis_label = "ω (rad/s)"
+        phase.yaxis.axis_label = "phase (deg)"
         closed = _fig(f"{label}: closed loop (dB)", x_range=w, x_axis_type="log")
         rs = [self._line(closed, self.freq, "w", "ref_db", "ω_ref → ω_L", color),
               self._line(closed, self.freq, "w", "load_db", "T_L → ω_L", COLORS["M"]),
@@ -231,6 +273,8 @@ class ObserverFigures:
               self._line(closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
                     "dashed", 1)]
         _hover(closed, rs, "ω", "w")
+        closed.xaxis.axis_label = "ω (rad/s)"
+        closed.yaxis.axis_label = "|ω_L/ω_ref| (dB), |ω_L/T_L| (dB re 1 rad/s per N m)"
         _legend(closed)
         return [mag, phase, closed]
 
@@ -241,7 +285,7 @@ class ObserverFigures:
         rr = f.scatter("x", "y", source=self.pole_real, marker="x", size=10, line_width=2,
                        color="black", legend_label="real plant", name="real")
         f.legend.location = "top_left"
-        f.legend.label_text_font_size = "8pt"
+        f.legend.label_text_font_size = FONTS[False][3]
         angles = [s * (math.pi - math.acos(z)) for z in DAMPING for s in (1, -1)]
         f.ray(x=[0] * len(angles), y=[0] * len(angles), length=0, angle=angles,
               line_color="gray", line_alpha=0.4, line_dash="dotted")     # damping lines
@@ -249,6 +293,7 @@ class ObserverFigures:
         f.add_tools(HoverTool(renderers=[rn, rr], tooltips=[
             ("", "$name"), ("Re", "@x{0.0000}"), ("Im", "@y{0.0000}")]))
         f.xaxis.axis_label = "Re (rad/s); dotted: damping 0.2, 0.5, 0.7"
+        f.yaxis.axis_label = "Im (rad/s)"
         _legend(f)
         return [f]
 
@@ -260,6 +305,9 @@ class ObserverFigures:
             rs = [self._line(f, self.time, "t", col, name, COLORS[c], dash, width)
                   for col, name, c, dash, width in lines]
             _hover(f, rs, "t", "t")
+        speed.xaxis.axis_label = "t (s)"
+        speed.yaxis.axis_label = "speed (rad/s)"
+        torque.yaxis.axis_label = "torque (N m)"
         _legend(speed)
         self._annotations(speed)
         self.limits = [Span(location=v, dimension="width", line_color="red", line_dash="dashed",
@@ -321,6 +369,7 @@ class ObserverFigures:
             f.scatter("i", "g", source=g, color=COLORS["M"], size=5)
         _hover(f, rs, "i", "i")
         f.xaxis.axis_label = "i (coefficient of s^i); stable if γ_i > 1.12 γ_i*"
+        f.yaxis.axis_label = "a_i / a_0 and γ_i (log scale)"
         _legend(f)
         return [f]
 

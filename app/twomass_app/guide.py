@@ -23,8 +23,8 @@ OPTIONS = {"— none —": "none", **{f.title: f.key for f in FIGURES}}
 
 _CSS = """
 .tm-guide { background: #eef5fb; border-left: 4px solid #0072b5; color: #1a1a1a;
-            padding: 6px 12px; font-size: 14px; line-height: 1.45; }
-.tm-guide h3 { font-size: 15px; margin: 2px 0 4px; }
+            padding: 6px 12px; font-size: var(--tm-text-font, 14px); line-height: 1.45; }
+.tm-guide h3 { font-size: var(--tm-title-font, 15px); margin: 2px 0 4px; }
 .tm-guide p { margin: 3px 0; }
 .tm-guide .tm-here { font-variant-numeric: tabular-nums; }
 .tm-guide .tm-changed { color: #6b3d00; }

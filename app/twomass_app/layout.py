@@ -77,6 +77,21 @@ FIRST_LAST_CSS = f"""{_NARROW} {{
 }}"""
 
 
+#: Presentation mode (``state.presentation``): the page's own text sizes, as CSS custom
+#: properties on the page's root (inherited into every shadow root). Without it each rule
+#: falls back to its normal size.
+PRESENT_CSS = """:host { --tm-table-font: 17px; --tm-note-font: 16px; --tm-text-font: 17px;
+                      --tm-title-font: 19px; }"""
+#: Presentation mode: the first child of the Compare tab's column (the paper guide) and the
+#: verdict's line go below the plots.
+PRESENT_ORDER_CSS = """:host > div:nth-of-type(1), :host > div:nth-of-type(2) { order: 1; }"""
+
+
+#: Tab headers wrap onto more lines when the tabs are narrower than their headers (a zoomed
+#: page, a narrow column), instead of being cut off.
+TABS_WRAP_CSS = ".bk-header, .bk-headers-wrapper, .bk-headers { flex-wrap: wrap; }"
+
+
 def touch(widget):
     """``widget`` with :data:`TOUCH_CSS` among its stylesheets (returned)."""
     widget.stylesheets = [*widget.stylesheets, TOUCH_CSS]

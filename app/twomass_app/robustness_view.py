@@ -27,8 +27,9 @@ OBSERVERS = ("fast", "slow")
 AXES = {"err_JL": "load inertia error", "err_JM": "motor inertia error",
         "err_Ks": "shaft stiffness error"}
 #: metric -> (label, colour range or None for the data range)
-METRICS = {"overshoot": ("ω_L overshoot", (0.0, 1.0)), "dip": ("load-step dip of ω_L", None),
-           "settling_time": ("settling time (s)", None), "iae": ("IAE", None),
+METRICS = {"overshoot": ("ω_L overshoot (fraction of the step)", (0.0, 1.0)),
+           "dip": ("load-step dip of ω_L (rad/s)", None),
+           "settling_time": ("settling time (s)", None), "iae": ("IAE ∫|ω_ref − ω_L| dt (rad)", None),
            "stable": ("stable (1) / not (0)", (0.0, 1.0))}
 LOG_LO, LOG_HI = math.log10(0.05), math.log10(20.0)
 CELLS = (10, 20, 30, 50)
@@ -152,7 +153,7 @@ class RobustnessView(pn.viewable.Viewer):
         self.point = ColumnDataSource(name="robustness_point", data={"x": [], "y": []})
         self.mapper = LinearColorMapper(palette="Viridis256", low=0, high=1, high_color="black",
                                         low_color="#440154")
-        self._images = {}
+        self._images, self._bars = {}, {}
         self.figs = {o: self._figure(o) for o in OBSERVERS}
         self.state.param.watch(lambda *events: self.follow_state(), list(FIELDS))
 
@@ -171,7 +172,10 @@ class RobustnessView(pn.viewable.Viewer):
         f.legend.label_text_font_size = "8pt"
         f.xaxis.formatter = CustomJSTickFormatter(code="return Math.pow(10, tick).toPrecision(2)")
         f.xaxis.axis_label = "inertia ratio R0 (log scale)"
-        f.add_layout(ColorBar(color_mapper=self.mapper, width=10), "right")
+        f.yaxis.axis_label = f"{AXES[self.axis.value]} (fraction: 0.1 = +10 %)"
+        self._bars[o] = ColorBar(color_mapper=self.mapper, width=10,
+                                 title=METRICS[self.metric.value][0])
+        f.add_layout(self._bars[o], "right")
         f.on_event(Tap, partial(self._tap, o))
         return f
 
@@ -292,6 +296,9 @@ class RobustnessView(pn.viewable.Viewer):
                 ie, jr = np.nonzero(bad)
                 self.unstable[o].data = {"x": lr[jr].tolist(), "y": m.error[ie].tolist()}
                 self.figs[o].title.text = f"{o} observer: {label}"
+                self.figs[o].yaxis.axis_label = (f"{AXES[m.error_axis]} "
+                                                 "(fraction: 0.1 = +10 %)")
+                self._bars[o].title = label
             self._say(self.status_text())
             self.follow_state()
 

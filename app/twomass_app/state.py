@@ -23,11 +23,15 @@ from .paper_figures import KEYS as FIGURE_KEYS
 VIEWS = ("both", "fast", "slow")
 #: The time responses' annotations (the metrics marked on the speed plots): shown or not.
 ANNOTATIONS = ("on", "off")
+#: Presentation mode (a projector): larger fonts, tables folded, both observers' time
+#: responses on the first screen.
+PRESENTATION = ("off", "on")
 _DEFAULT = tm.Scenario()
 #: Query keys, in URL order: the Scenario fields (minus observer), then what only the page
-#: shows (:data:`PAGE_KEYS`: the view, the annotations, the paper's figure followed).
+#: shows (:data:`PAGE_KEYS`: the view, the annotations, the paper's figure followed, the
+#: presentation mode).
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
-PAGE_KEYS = ("view", "annotations", "figure")
+PAGE_KEYS = ("view", "annotations", "figure", "presentation")
 QUERY_KEYS = FIELDS + PAGE_KEYS
 MAX_NOTICE_VALUE = 40
 #: Longest number text a link may hold (a float needs at most ~25 characters).
@@ -45,6 +49,7 @@ _NUMBER = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|inf|infinity|nan)",
 MAX_RUN_STEPS = 100_000
 #: The text fields and their choices (the view and the Scenario's).
 _CHOICES = {"view": VIEWS, "annotations": ANNOTATIONS, "figure": FIGURE_KEYS,
+            "presentation": PRESENTATION,
             **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
@@ -83,30 +88,30 @@ class DashboardState(param.Parameterized):
     annotations)."""
 
     inertia_ratio = _number("inertia_ratio", "Inertia ratio R0 = J_L/J_M", "eq. (5)")
-    J_total = _number("J_total", "J_M + J_L", "total inertia (eq. 1)")
-    K_s = _number("K_s", "Shaft stiffness K_s", "eq. (2)")
+    J_total = _number("J_total", "J_M + J_L (kg m²)", "total inertia (eq. 1)")
+    K_s = _number("K_s", "Shaft stiffness K_s (N m/rad)", "eq. (2)")
     err_JM = _number("err_JM", "Motor inertia error", "real = nominal (1 + err)",
                      soft=(-0.5, 0.5), step=0.01)
     err_JL = _number("err_JL", "Load inertia error", "real = nominal (1 + err)",
                      soft=(-0.5, 0.5), step=0.01)
     err_Ks = _number("err_Ks", "Shaft stiffness error", "real = nominal (1 + err)",
                      soft=(-0.5, 0.5), step=0.01)
-    backlash = _number("backlash", "Backlash b (±)", "dead zone of the shaft twist",
+    backlash = _number("backlash", "Backlash b (± rad)", "dead zone of the shaft twist",
                        soft=(0.0, 0.1), step=0.001)
     torque_limit = Field(_DEFAULT.torque_limit, bounds=(BOUNDS["torque_limit"][0], math.inf),
-                         allow_inf=True, softbounds=(0.2, 5.0), step=0.05, label="Torque limit ±",
+                         allow_inf=True, softbounds=(0.2, 5.0), step=0.05, label="Torque limit ± (N m)",
                          doc="±limit of T_M; inf = off")
-    ref_step = _number("ref_step", "Speed reference step", "at t = 0", soft=(-2, 2), step=0.05)
-    disturbance_step = _number("disturbance_step", "Load torque step", "T_L", soft=(-2, 2),
+    ref_step = _number("ref_step", "Speed reference step (rad/s)", "at t = 0", soft=(-2, 2), step=0.05)
+    disturbance_step = _number("disturbance_step", "Load torque step (N m)", "T_L", soft=(-2, 2),
                                step=0.05)
-    disturbance_time = _number("disturbance_time", "Load step time", "s", soft=(0, 100), step=0.5)
-    t_end = _number("t_end", "Simulated time", "s", soft=(5, 200), step=1.0)
+    disturbance_time = _number("disturbance_time", "Load step time (s)", "s", soft=(0, 100), step=0.5)
+    t_end = _number("t_end", "Simulated time (s)", "s", soft=(5, 200), step=1.0)
     fast_cutoff_ratio = _number("fast_cutoff_ratio", "Fast observer cut-off / ω_r",
                                 "ω_o = ratio · ω_r (eq. 3)", soft=(2, 100), step=1.0)
     slow_r = Field(None, allow_None=True, bounds=BOUNDS["slow_r"], softbounds=(0.1, 20),
                    step=0.05, label="Slow observer r", doc="None: r = p = 1 + R0 (eq. 38)")
     anti_windup = param.Boolean(False, label="Anti-windup")
-    sample_time = _number("sample_time", "Controller sample time", "0 = continuous",
+    sample_time = _number("sample_time", "Controller sample time (s)", "0 = continuous",
                           soft=(0, 0.2), step=0.005)
     fast_H = Field(None, allow_None=True, bounds=BOUNDS["fast_H"], softbounds=(1.05, 4),
                    step=0.01, label="Fast design resonance ratio H",
@@ -122,6 +127,9 @@ class DashboardState(param.Parameterized):
                                  doc="The metrics marked on the speed plots")
     figure = param.Selector(default="none", objects=list(FIGURE_KEYS), label="Paper figure",
                             doc="The paper's simulation figure followed (its caption shown)")
+    presentation = param.Selector(default="off", objects=list(PRESENTATION),
+                                  label="Presentation",
+                                  doc="Larger fonts, tables folded, the plots first")
 
     def scenario(self, observer: str = "fast") -> tm.Scenario:
         """The twomass.Scenario of this state for one observer (may raise ValueError)."""

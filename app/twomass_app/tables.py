@@ -20,22 +20,27 @@ import math
 
 import panel as pn
 
+from .glossary import ROWS
+
 _CSS = """
 table.tm-table { border-collapse: collapse; width: 100%; table-layout: fixed;
-                 font-size: 13px; line-height: 1.35; min-width: var(--tm-min-width, 380px); }
+                 font-size: var(--tm-table-font, 13px); line-height: 1.35;
+                 min-width: var(--tm-min-width, 380px); }
 table.tm-table th, table.tm-table td { border-bottom: 1px solid #e3e3e3; padding: 3px 6px;
                  text-align: left; vertical-align: top; overflow-wrap: break-word; }
 table.tm-table thead th { border-bottom: 2px solid #bbb; font-weight: 600; }
 table.tm-table tbody th { font-weight: 500; }
+table.tm-table tbody th[title] { text-decoration: underline dotted #8a8a8a; cursor: help; }
 table.tm-table tbody tr:nth-child(even) { background: #f6f6f6; }
 table.tm-table td.num { font-variant-numeric: tabular-nums; }
 table.tm-table thead tr.tm-groups th { border-bottom: 1px solid #bbb; text-align: center; }
 .tm-scroll { overflow-x: auto; }
+.tm-summary { font-size: var(--tm-text-font, 13px); }
 """
 
 
 def table_html(name: str, columns, rows, *, caption: str | None = None, widths=None,
-               num_cols=(), groups=None, min_width: int = 380) -> str:
+               num_cols=(), groups=None, min_width: int = 380, help: dict | None = None) -> str:
     """An HTML table, every text escaped.
 
     Parameters
@@ -55,6 +60,9 @@ def table_html(name: str, columns, rows, *, caption: str | None = None, widths=N
         A header row above ``columns``: (text, number of columns spanned).
     min_width : int, optional
         Narrowest width (px) before the table scrolls sideways instead of squeezing.
+    help : dict, optional
+        Row header text -> its hover help (the header cell's ``title``:
+        :data:`.glossary.ROWS`).
 
     Returns
     -------
@@ -74,7 +82,9 @@ def table_html(name: str, columns, rows, *, caption: str | None = None, widths=N
         head_row = "<tr>"
     body = []
     for row in rows:
-        cells = [f'<th scope="row">{e(str(row[0]))}</th>']
+        tip = (help or {}).get(str(row[0]))
+        title = f' title="{e(tip)}"' if tip else ""
+        cells = [f'<th scope="row"{title}>{e(str(row[0]))}</th>']
         cells += [f'<td class="num">{e(str(c))}</td>' if i in num_cols else f"<td>{e(str(c))}</td>"
                   for i, c in enumerate(row[1:], start=1)]
         body.append("<tr>" + "".join(cells) + "</tr>")
@@ -129,7 +139,7 @@ def gains_rows(rows, metrics, pi_metrics, verdict, note="") -> list[tuple[str, s
 def gains_html(observer: str, rows) -> str:
     """The gains table of one observer."""
     return table_html(f"gains-{observer}", (TITLES[observer], "value", "paper / note"), rows,
-                      widths=("28%", "36%", "36%"), num_cols=(1,))
+                      widths=("28%", "36%", "36%"), num_cols=(1,), help=ROWS)
 
 
 # -- which observer does better -------------------------------------------------------------
@@ -182,7 +192,7 @@ def comparison_html(comparison, reasons: dict) -> str:
                       comparison_rows(comparison, reasons),
                       widths=("19%", "10%", "10%", "8%", "13%", "40%"), num_cols=(1, 2),
                       caption="Which observer does better here (the simulations and "
-                              "real loops above; ties within 2 %)", min_width=640)
+                              "real loops above; ties within 2 %)", min_width=640, help=ROWS)
 
 
 # -- the speed plots' annotations ---------------------------------------------------------------
@@ -204,7 +214,7 @@ def annotation_html(observer: str, ann: dict) -> str:
                      "never back in the band after the load step")
     text = " · ".join(html.escape(p) for p in parts) or "nothing to mark"
     return (f'<p data-annotation="{html.escape(observer)}" class="tm-annot" '
-            f'style="font-size:8pt;margin:0 0 0 50px">{text}</p>')
+            f'style="font-size:var(--tm-note-font, 8pt);margin:0 0 0 50px">{text}</p>')
 
 
 # -- the open loop's stability --------------------------------------------------------------
@@ -230,7 +240,7 @@ def stability_html(observer: str, st, points: dict) -> str:
                  "infinity of the integrators at s = 0 are not drawn.")
     body = "".join(f"<p>{e(t)}</p>" for t in lines)
     return (f'<div data-stability="{e(observer)}" class="tm-stability" '
-            f'style="font-size:9pt;margin:0 0 0 50px">{body}</div>')
+            f'style="font-size:var(--tm-note-font, 9pt);margin:0 0 0 50px">{body}</div>')
 
 
 # -- variants ---------------------------------------------------------------------------------
