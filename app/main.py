@@ -5,7 +5,7 @@ import panel as pn
 from bokeh.models import CustomJS
 from tornado.ioloop import IOLoop
 
-from twomass_app.compat import (PAINT_SHIMS_JS, quiet_refused_client_values,
+from twomass_app.compat import (KEYBOARD_JS, PAINT_SHIMS_JS, quiet_refused_client_values,
                                serialize_without_defaults)
 from twomass_app.dashboard import Dashboard
 from twomass_app.layout import DRAWER_JS, PAGE_TEMPLATE
@@ -24,6 +24,7 @@ pn.state.onload(dashboard.page_loaded)
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=PAINT_SHIMS_JS))
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=DRAWER_JS))   # a phone: folded
 pn.state.curdoc.js_on_event("document_ready", CustomJS(code=HISTORY_KEYS_JS))   # Ctrl+Z
+pn.state.curdoc.js_on_event("document_ready", CustomJS(code=KEYBOARD_JS))   # tabs, sliders
 pn.state.curdoc.template = PAGE_TEMPLATE             # the viewport meta tag
 # location=False: no panel Location, which parses the query itself and fails the whole session
 # on a value Python cannot convert (an integer of > 4,300 digits); the app reads the link itself

@@ -417,3 +417,59 @@ def test_serialize_without_defaults_gives_bokehs_json_and_skips_its_default_look
     # here); the shim only those it has to read (unstable defaults: made on the first read,
     # then handed back from where Bokeh keeps them)
     assert stock_reads > 20000 and len(reads) < stock_reads / 2, (len(reads), stock_reads)
+
+
+#: What KEYBOARD_JS finds in BokehJS's DOM (class names of the pinned version), counted in
+#: the dashboard's page; then what it set.
+_KEYBOARD_DOM = r"""() => {
+  const all = [];
+  (function walk(root) { for (const el of root.querySelectorAll('*')) {
+    all.push(el); if (el.shadowRoot) walk(el.shadowRoot); } })(document);
+  const n = sel => all.filter(el => el.matches && el.matches(sel)).length;
+  return {
+    headers: all.filter(el => el.matches && el.matches('.bk-header')
+                        && el.querySelector('.bk-tab')).length,
+    active_tabs: n('.bk-tab.bk-active'), handles: n('.noUi-handle'),
+    titled: all.filter(el => el.matches && el.matches('.noUi-handle')
+                       && (el.closest('.bk-input-group') || el.getRootNode())
+                          .querySelector('.bk-slider-title')).length,
+    checkboxes: n('input[type=checkbox]'),
+    checkbox_texts: all.filter(el => el.matches && el.matches('input[type=checkbox]')
+                               && el.parentNode.querySelector('.bk-label')).length,
+    spins: n('.bk-spin-btn'), canvases: n('.bk-layer.bk-events'), cards: n('button.card-header'),
+    // what the shim set
+    tab_roles: n('.bk-tab[role=tab]'), named_handles: n('.noUi-handle[aria-label]'),
+    named_boxes: n('input[type=checkbox][aria-label]'), quiet_spins: n('.bk-spin-btn[tabindex="-1"]'),
+    headers_first: all.filter(el => el.matches && el.matches('.bk-header')
+                              && el.querySelector('.bk-tab'))
+      .every(h => Array.from(h.parentNode.children).find(c => c.tagName === 'DIV') === h),
+  };
+}"""
+
+
+def test_keyboard_shim_finds_bokehs_dom_and_sets_what_it_should(compat, app_server, browser):
+    # the class names KEYBOARD_JS relies on exist in the pinned BokehJS's page, and after
+    # document_ready every tab, slider handle and checkbox has its role or name
+    base, _ = app_server
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    try:
+        page.goto(f"{base}/app")
+        page.wait_for_function("""() => window.Bokeh && Bokeh.documents.length > 0
+            && !!Bokeh.documents[0].get_model_by_name('page_built')""", timeout=60_000)
+        page.wait_for_function("() => window.__twomass_keyboard === true")
+        from conftest import wait_until
+        assert wait_until(lambda: page.evaluate(_KEYBOARD_DOM)["headers_first"], 30)
+        d = page.evaluate(_KEYBOARD_DOM)
+        assert d["headers"] == 3 and d["active_tabs"] == 3          # main tabs + two columns
+        assert d["handles"] >= 12 and d["titled"] == d["handles"]
+        assert d["checkboxes"] >= 3 and d["checkbox_texts"] == d["checkboxes"]
+        assert d["spins"] >= 20 and d["canvases"] >= 4 and d["cards"] >= 3
+        assert d["tab_roles"] == 15 and d["named_handles"] == d["handles"]
+        assert d["named_boxes"] == d["checkboxes"] and d["quiet_spins"] == d["spins"]
+    finally:
+        page.close()
+
+
+def test_keyboard_shim_is_installed_by_the_app():
+    main = (REPO_ROOT / "app" / "main.py").read_text()
+    assert 'js_on_event("document_ready", CustomJS(code=KEYBOARD_JS))' in main

@@ -179,7 +179,7 @@ def _tables(doc) -> set:
     import html
     import re
 
-    return {name for m in doc.models if type(m).__name__ == "HTML"
+    return {name for m in doc.models if type(m).__name__ == "HTML" and "text" in m.properties()
             for name in re.findall(r'data-table="([^"]+)"', html.unescape(m.text or ""))}
 
 

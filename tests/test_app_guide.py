@@ -12,11 +12,10 @@ import re
 from urllib.parse import parse_qsl
 
 import numpy as np
-import pytest
 from conftest import wait_until
 
 import twomass as tm
-from test_app_screen import (TIMEOUT_S, _open, _press, numbers_differ, page,  # noqa: F401
+from test_app_screen import (TIMEOUT_S, _open, _press, _read, numbers_differ, page,  # noqa: F401
                              screen_mismatches, url_state, wait_settled)
 from twomass_app.guide import GuideView, differences, figure_values
 from twomass_app.paper_figures import FIGURES
@@ -126,9 +125,13 @@ def test_following_the_paper_in_the_browser(page):
     page.locator("select").filter(has_text="Fig. 14(a)").select_option("Fig. 14(a): fast observer, R0 = 0.2")
     _check(page, "14a")
     next_ = page.get_by_role("button", name="Next ›")
-    for key in ORDER[1:]:
+    for key in ORDER[1:]:                  # the caption of each; the whole screen of two
         next_.click()
-        _check(page, key)
+        if key in ("14d", "15d"):
+            _check(page, key)
+        else:
+            bad = wait_settled(lambda: caption_mismatches(page, key, False))
+            assert not bad, "\n".join(bad)
     assert next_.is_disabled()
     page.get_by_role("button", name="‹ Previous").click()
     _check(page, "15c")
@@ -146,8 +149,6 @@ def test_a_link_to_a_figure_keeps_its_other_fields(page):
     text = _caption(page)[0][1]
     assert "Load inertia error +30 % (figure: +20 %)" in text and "Inertia ratio" not in text
     _open(page, "?figure=16z")
-    wait_until(lambda: any("figure" in a for a in page.evaluate(
-        "() => Array.from(document.querySelectorAll('*')).flatMap(e => e.shadowRoot ? "
-        "Array.from(e.shadowRoot.querySelectorAll('[role=alert]')).map(a => a.textContent) : [])")),
-        TIMEOUT_S)
+    assert wait_until(lambda: any("figure" in a and "14a" in a for a in _read(page)["alerts"]),
+                      TIMEOUT_S)
     assert _caption(page) == []

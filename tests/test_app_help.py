@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import re
 
-import pytest
 from conftest import wait_until
 
 from test_app_screen import (TIMEOUT_S, _open, _tab, _url, page,  # noqa: F401
@@ -74,22 +73,23 @@ def test_every_control_has_help_with_a_unit(page):
     # the number boxes show Panel's description icon: its text is the glossary's
     page.locator(".bk-input-group", has=page.locator("label", has_text="J_M + J_L")).locator(
         ".bk-description").first.hover()
-    wait_until(lambda: page.get_by_text(CONTROLS["J_total"][:30]).count() > 0, TIMEOUT_S)
+    assert wait_until(lambda: page.get_by_text(CONTROLS["J_total"][:30]).count() > 0, TIMEOUT_S)
 
 
-@pytest.mark.parametrize("sub", ["Time responses", "Frequency responses", "Poles",
-                                 "Coefficient diagram", "Stability"])
-def test_every_axis_has_a_label_and_a_unit(page, sub):
+def test_every_axis_has_a_label_and_a_unit(page):
     _open(page)
-    _tab(page, sub)
-    wait_until(lambda: len(page.evaluate(_HELP)["axes"]) >= 2, TIMEOUT_S)
-    axes = page.evaluate(_HELP)["axes"]
-    for title, xs, ys in axes:
-        shown_x = [x for x in xs if x]
-        assert shown_x or "phase" in title or "speeds" in title or "torques" in title, (title, xs)
-        assert all(ys) and ys, (title, ys)
-        for label in shown_x + ys:
-            assert UNIT.search(label), (title, label)
+    seen = set()
+    for sub in ("Time responses", "Frequency responses", "Poles", "Coefficient diagram",
+                "Stability"):
+        _tab(page, sub)
+        assert wait_until(lambda: len({t for t, _, _ in page.evaluate(_HELP)["axes"]} - seen) >= 2,
+                   TIMEOUT_S)
+        for title, xs, ys in page.evaluate(_HELP)["axes"]:
+            seen.add(title)
+            assert all(xs) and xs and all(ys) and ys, (sub, title, xs, ys)
+            for label in xs + ys:
+                assert UNIT.search(label), (sub, title, label)
+    assert len(seen) == 18, sorted(seen)    # 10 per observer; the two phase plots share titles
 
 
 def test_robustness_map_axes_and_colour_bar_are_labelled(page):
@@ -117,18 +117,18 @@ def test_typing_beside_a_slider_sets_the_field(page):
     box = _typed(page, "Load inertia error: type a value in %")
     box.fill("35")
     box.press("Enter")
-    wait_until(lambda: _url(page).get("err_JL") == "0.35", TIMEOUT_S)
+    assert wait_until(lambda: _url(page).get("err_JL") == "0.35", TIMEOUT_S)
     assert not wait_settled(lambda: screen_mismatches(page))
     box = _typed(page, "Backlash b (± rad): type a value")
     box.fill("0.02")
     box.press("Enter")
-    wait_until(lambda: _url(page).get("backlash") == "0.02", TIMEOUT_S)
+    assert wait_until(lambda: _url(page).get("backlash") == "0.02", TIMEOUT_S)
     assert not wait_settled(lambda: screen_mismatches(page))
     box = _typed(page, "Simulated time (s): type a value")      # the load step is at 25 s
     box.fill("10")
     box.press("Enter")
     alerts = page.locator("[role=alert]")
-    wait_until(lambda: alerts.count() > 0 and "Simulated time" in alerts.first.inner_text(),
+    assert wait_until(lambda: alerts.count() > 0 and "Simulated time" in alerts.first.inner_text(),
                TIMEOUT_S)
     assert _url(page).get("t_end") == "50.0"
     assert not wait_settled(lambda: screen_mismatches(page))

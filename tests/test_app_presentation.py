@@ -83,7 +83,7 @@ def test_presentation_by_link_at_1366_puts_four_plots_on_the_first_screen(page):
     folded = dict(s["cards"])
     assert all(h is not None and h < 60 for h in folded.values()), folded
     page.locator("button.card-header", has_text="Gains, margins and metrics").first.click()
-    wait_until(lambda: dict(_sizes(page)["cards"])["gains_card_fast"] > 300, TIMEOUT_S)
+    assert wait_until(lambda: dict(_sizes(page)["cards"])["gains_card_fast"] > 300, TIMEOUT_S)
     assert not wait_settled(lambda: _large(page) or screen_mismatches(page, controls=False))
     assert page.errors == []
 
@@ -94,11 +94,11 @@ def test_the_toggle_switches_sizes_back_and_forth_and_the_link_follows(page):
     assert s["table"] and max(s["table"]) < 16                  # normal: 13 px tables
     assert all(f["tick_px"] == 11 for f in s["figs"])
     page.get_by_role("button", name="presentation", exact=True).click()
-    wait_until(lambda: _url(page).get("presentation") == "on", TIMEOUT_S)
+    assert wait_until(lambda: _url(page).get("presentation") == "on", TIMEOUT_S)
     assert not wait_settled(lambda: _large(page))
     page.get_by_role("button", name="normal", exact=True).click()
-    wait_until(lambda: _url(page).get("presentation") == "off", TIMEOUT_S)
-    wait_until(lambda: all(f["tick_px"] == 11 for f in _sizes(page)["figs"]), TIMEOUT_S)
+    assert wait_until(lambda: _url(page).get("presentation") == "off", TIMEOUT_S)
+    assert wait_until(lambda: all(f["tick_px"] == 11 for f in _sizes(page)["figs"]), TIMEOUT_S)
     assert max(_sizes(page)["table"]) < 16
     assert not wait_settled(lambda: screen_mismatches(page))
     assert page.errors == []

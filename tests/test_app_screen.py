@@ -682,7 +682,7 @@ def test_stability_tab_shows_the_nyquist_count_and_gain_range(page):
     for query in STABILITY_LINKS:
         _open(page, query)
         _tab(page, "Stability")
-        wait_until(lambda: set(_read(page)["stability"]) == {"fast", "slow"}, TIMEOUT_S)
+        assert wait_until(lambda: set(_read(page)["stability"]) == {"fast", "slow"}, TIMEOUT_S)
         check(f"opening {query or 'the default link'} on the Stability tab")
         points = page.evaluate("""() => { const s = Bokeh.documents[0]
             .get_model_by_name('crossings_fast'); return s ? s.data : null; }""")

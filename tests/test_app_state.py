@@ -429,7 +429,7 @@ def test_an_invalid_combination_set_from_python_is_set_back_with_a_notice(dash_m
     dash.state.t_end = 10.0            # disturbance_time = 25 > t_end: no Scenario for it
     assert dash.state.t_end == 50.0 and dash.store.error == ""
     assert len(dash.store.notices) == 1
-    assert dash.store.notices[0].startswith("Simulated time: t_end=10 refused: disturbance_time")
+    assert dash.store.notices[0].startswith("Simulated time (s): t_end=10 refused: disturbance_time")
     assert dash.store.notices[0].endswith("; kept 50")
     assert dash.notice.pane.visible and "disturbance_time" in dash.notice.pane.object
     _check_notice_html(dash)

@@ -15,7 +15,7 @@ from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .guide import GuideView
-from .layout import (FIRST_LAST_CSS, FLOW_CSS, PLOTS_FIRST_CSS, PRESENT_ORDER_CSS,
+from .layout import (FIRST_LAST_CSS, FLOW_CSS, FOCUS_CSS, PLOTS_FIRST_CSS, PRESENT_ORDER_CSS,
                      TABS_WRAP_CSS, TOUCH_CSS, touch)
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
                      gains_rows, stability_html, table_pane)
@@ -63,7 +63,7 @@ class VerdictView(pn.viewable.Viewer):
         self.table = table_pane(name="verdict_table")
         self.card = pn.Card(self.table, title="Which observer does better, metric by metric",
                             collapsed=store.state.presentation == "on", name="verdict_card",
-                            sizing_mode="stretch_width", stylesheets=[TOUCH_CSS])
+                            sizing_mode="stretch_width", stylesheets=[TOUCH_CSS, FOCUS_CSS])
         store.param.watch(lambda event: self._show(event.new), "results")
         self._show(store.results)
 
@@ -111,7 +111,7 @@ class ObserverColumn(pn.viewable.Viewer):
         # the table folds (folded in presentation mode)
         self.gains_card = pn.Card(self.gains, title="Gains, margins and metrics",
                                   collapsed=presenting, sizing_mode="stretch_width",
-                                  name=f"gains_card_{observer}", stylesheets=[TOUCH_CSS])
+                                  name=f"gains_card_{observer}", stylesheets=[TOUCH_CSS, FOCUS_CSS])
         self.layout = pn.Column(self.gains_card, self.tabs, sizing_mode="stretch_width",
                                 visible=self.shown, stylesheets=[PLOTS_FIRST_CSS])
 

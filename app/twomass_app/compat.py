@@ -21,6 +21,16 @@ relies on changes, so that an upgrade shows here and nowhere else.
 - :func:`drop_panels_collection` cancels the full garbage collection Panel schedules (under
   the task name :data:`PANEL_GC_TASK`) a few seconds after a session's document is destroyed:
   the app's own collector (``startup.Collector``) runs them, at most once per interval;
+- :data:`KEYBOARD_JS` gives BokehJS's rendered DOM what a keyboard and a screen reader need,
+  relying on its class names (``.bk-tab``, ``.bk-header``, ``.noUi-handle``,
+  ``.bk-slider-title``, ``.noUi-target[disabled]``): tab headers become a tablist (roving
+  ``tabindex``, ``role=tab``, ``aria-selected``; arrow keys, Home / End, Enter and Space
+  switch; the header moves first in the DOM, so that it comes before the panels in the tab
+  order, as on screen), a slider handle gets its title as ``aria-label``, a disabled
+  slider's handle, the number boxes' spin buttons (the arrow keys do what they do) and the
+  plots' canvases and toolbar buttons leave the tab order, a card's header button is named by
+  its title and a checkbox by its text (Bokeh 3.9 draws it as a ``div`` beside the input,
+  not a ``label``);
 - :func:`serialize_without_defaults` replaces Bokeh's ``HasProps.query_properties_with_values``
   for serialization (``include_defaults=False``) with one that does not compute the defaults
   it drops: the same JSON, a page's pull ~5× faster.
@@ -251,6 +261,95 @@ try {
   };
 } catch (e) {
   console.warn("twomass: BokehJS paint shim not applied", e);
+}
+"""
+
+
+#: Keyboard and screen-reader access to BokehJS's tabs and sliders (run on
+#: ``document_ready``; kept up after every document change, at most every 150 ms).
+KEYBOARD_JS = r"""
+if (!window.__twomass_keyboard) {
+  window.__twomass_keyboard = true;
+  const roots = () => {
+    const out = [document];
+    (function walk(root) { for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) { out.push(el.shadowRoot); walk(el.shadowRoot); } } })(document);
+    return out;
+  };
+  const deep = n => n.nodeType === 3 ? n.textContent : n.nodeType !== 1 || n.tagName === 'STYLE'
+    ? '' : [...(n.shadowRoot ? n.shadowRoot.childNodes : []), ...n.childNodes].map(deep).join(' ');
+  const fix = () => {
+    for (const root of roots()) {
+      for (const header of root.querySelectorAll('.bk-header')) {
+        const tabs = header.querySelectorAll('.bk-tab');
+        if (!tabs.length) continue;
+        // the header comes after the panels in the DOM (its place on screen is a grid area):
+        // first in the DOM, it comes first in the tab order too
+        const first = Array.from(header.parentNode.children).find(c => c.tagName === 'DIV');
+        if (first !== header) header.parentNode.insertBefore(header, first);
+        const list = tabs[0].parentElement;
+        if (list.getAttribute('role') !== 'tablist') list.setAttribute('role', 'tablist');
+        tabs.forEach(tab => {
+          const on = tab.classList.contains('bk-active');
+          if (tab.getAttribute('role') !== 'tab') tab.setAttribute('role', 'tab');
+          if (tab.getAttribute('aria-selected') !== String(on)) tab.setAttribute('aria-selected', String(on));
+          const ti = on ? '0' : '-1';
+          if (tab.getAttribute('tabindex') !== ti) tab.setAttribute('tabindex', ti);
+        });
+      }
+      // the plots' canvases and toolbar buttons are for a pointer: not tab stops
+      for (const el of root.querySelectorAll('.bk-layer.bk-events, .bk-OnOffButton, ' +
+                                             '.bk-ClickButton, .bk-tool-overflow')) {
+        if (el.getAttribute('tabindex') !== '-1') el.setAttribute('tabindex', '-1');
+      }
+      // a checkbox's text is a sibling div, not a <label>: it names nothing without this
+      for (const box of root.querySelectorAll('input[type=checkbox]')) {
+        const text = box.parentNode.querySelector('.bk-label');
+        const name = text ? text.textContent.trim() : '';
+        if (name && box.getAttribute('aria-label') !== name) box.setAttribute('aria-label', name);
+      }
+      for (const spin of root.querySelectorAll('.bk-spin-btn')) {   // the arrow keys do this
+        if (spin.getAttribute('tabindex') !== '-1') spin.setAttribute('tabindex', '-1');
+      }
+      for (const head of root.querySelectorAll('button.card-header')) {
+        const name = deep(head).replace(/\s+/g, ' ').trim();
+        if (name && head.getAttribute('aria-label') !== name) head.setAttribute('aria-label', name);
+      }
+      for (const handle of root.querySelectorAll('.noUi-handle')) {
+        const group = handle.closest('.bk-input-group') || root;
+        const title = group.querySelector('.bk-slider-title');
+        const text = title ? title.textContent.replace(/\s+/g, ' ').trim() : '';
+        const name = text.lastIndexOf(': ') >= 0 ? text.slice(0, text.lastIndexOf(': ')) : text;
+        if (name && handle.getAttribute('aria-label') !== name) handle.setAttribute('aria-label', name);
+        const off = !!handle.closest('.noUi-target[disabled]');
+        const ti = off ? '-1' : '0';
+        if (handle.getAttribute('tabindex') !== ti) handle.setAttribute('tabindex', ti);
+        if (off) handle.setAttribute('aria-disabled', 'true'); else handle.removeAttribute('aria-disabled');
+      }
+    }
+  };
+  let pending = null;
+  const later = () => { if (pending === null) pending = setTimeout(() => { pending = null; fix(); }, 150); };
+  fix();
+  for (const doc of Bokeh.documents) doc.on_change(later);
+  document.addEventListener('keydown', (ev) => {
+    const tab = ev.composedPath()[0];
+    if (!(tab && tab.classList && tab.classList.contains('bk-tab'))) return;
+    const tabs = Array.from(tab.parentElement.querySelectorAll('.bk-tab'));
+    const i = tabs.indexOf(tab);
+    let j = null;
+    if (ev.key === 'ArrowRight') j = (i + 1) % tabs.length;
+    else if (ev.key === 'ArrowLeft') j = (i - 1 + tabs.length) % tabs.length;
+    else if (ev.key === 'Home') j = 0;
+    else if (ev.key === 'End') j = tabs.length - 1;
+    else if (ev.key === 'Enter' || ev.key === ' ') { ev.preventDefault(); tab.click(); return; }
+    if (j === null) return;
+    ev.preventDefault();
+    tabs[j].click();
+    tabs[j].setAttribute('tabindex', '0');
+    tabs[j].focus();
+    later();
+  }, true);
 }
 """
 

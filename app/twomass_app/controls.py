@@ -138,10 +138,10 @@ _HELP_CSS = """
 
 
 def help_icon(text: str) -> pn.pane.HTML:
-    """A "?" with the hover help of a control (its ``title``; read as its label by screen
-    readers, and focusable, so a keyboard reaches it too)."""
+    """A "?" with the hover help of a control (its ``title``; its ``aria-label`` for a screen
+    reader's reading; not a tab stop: the typed entry's label carries the same text)."""
     e = html.escape(text)
-    return pn.pane.HTML(f'<span class="tm-help" role="img" tabindex="0" aria-label="{e}" '
+    return pn.pane.HTML(f'<span class="tm-help" role="img" aria-label="{e}" '
                         f'title="{e}">?</span>', width=18, margin=(26, 0, 0, 0),
                         stylesheets=[_HELP_CSS], disable_math=True)
 
@@ -220,14 +220,17 @@ class _Composite(pn.viewable.Viewer):
         scale, 100 for a model error in %); its label is read by screen readers only."""
         self._scale = scale
         unit = " in %" if scale == 100.0 else ""
-        box = pn.widgets.FloatInput(label=f"{self.label}: type a value{unit}", step=step * scale,
+        tip = CONTROLS.get(self.field, "")
+        box = pn.widgets.FloatInput(label=f"{self.label}: type a value{unit}. {tip}",
+                                    step=step * scale,
                                     width=TYPED_WIDTH, margin=(22, 5, 5, 0),
                                     stylesheets=[_TYPED_CSS])
 
-        def check(v):
+        def check(v):                    # the box's own value (in its units), if the field takes it
             if not _finite(v):
                 raise ValueError(f"{v!r} is not a finite number")
-            return _checked(self.field, float(v) / scale)
+            _checked(self.field, float(v) / scale)
+            return v
 
         self.typed = self._watch(box, self._typed_changed, check=check)
         return self.typed

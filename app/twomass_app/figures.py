@@ -9,8 +9,13 @@ from bokeh.models import (BoxAnnotation, CDSView, ColumnDataSource, DataRange1d,
                           GroupFilter, HoverTool, Line, Range1d, Span)
 from bokeh.plotting import figure
 
-COLORS = {"fast": "#1f77b4", "slow": "#d62728", "bare": "#7f7f7f", "pi": "#9467bd",
-          "ref": "#2ca02c", "M": "#ff7f0e", "L": "#1f77b4", "Ts": "#8c564b", "dhat": "#17becf"}
+#: Line colours: Okabe and Ito's colour-blind-safe palette (blue, vermillion, bluish green,
+#: reddish purple; orange darkened to stand out on white), grey and near-black. Lines of one
+#: figure that look alike under a deuteranopia or protanopia simulation differ in dash too
+#: (tests/test_app_a11y.py checks every figure).
+COLORS = {"fast": "#0072b2", "slow": "#d55e00", "bare": "#595959", "pi": "#cc79a7",
+          "ref": "#009e73", "M": "#b35900", "L": "#0072b2", "Ts": "#1a1a1a", "dhat": "#0072b2",
+          "gamma": "#009e73"}
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 DAMPING = (0.2, 0.5, 0.7)
 #: Data groups, one per tab: time responses, frequency responses, poles, coefficient diagram,
@@ -31,12 +36,12 @@ def _fig(title, x_range=None, y_range=None, x_axis_type="linear", height=230, **
     return f
 
 
-_DASH = {"solid": "", "dashed": "6,4", "dotted": "2,3"}
+_DASH = {"solid": "", "dashed": "6,4", "dotted": "2,3", "dashdot": "6,3,2,3", "dotdash": "2,3,6,3"}
 #: lines of the time figures: (time column, label, COLORS key, dash, width)
-SPEED_LINES = (("omega_ref", "ω_ref", "ref", "dashed", 1), ("omega_M", "ω_M", "M", "solid", 2),
-               ("omega_L", "ω_L", "L", "solid", 2), ("pi_omega_L", "PI: ω_L", "pi", "dashed", 1))
-TORQUE_LINES = (("T_M", "T_M", "M", "solid", 2), ("T_s", "T_s", "Ts", "solid", 2),
-                ("d_hat", "d̂", "dhat", "dotted", 1), ("pi_T_M", "PI: T_M", "pi", "dashed", 1))
+SPEED_LINES = (("omega_ref", "ω_ref", "ref", "dotted", 2), ("omega_M", "ω_M", "M", "dashed", 2),
+               ("omega_L", "ω_L", "L", "solid", 2.5), ("pi_omega_L", "PI: ω_L", "pi", "dashdot", 1.5))
+TORQUE_LINES = (("T_M", "T_M", "M", "solid", 2), ("T_s", "T_s", "Ts", "dashed", 2),
+                ("d_hat", "d̂", "dhat", "dotted", 2), ("pi_T_M", "PI: T_M", "pi", "dashdot", 1.5))
 
 
 def _line(f, src, x, y, label, color, dash="solid", width=2, view=None):
@@ -220,7 +225,7 @@ class ObserverFigures:
         nyq.circle(x=0, y=0, radius=1, fill_alpha=0, line_color="gray", line_dash="dotted")
         nyq.add_layout(Span(location=0, dimension="width", line_color="gray", line_alpha=0.4))
         nyq.add_layout(Span(location=0, dimension="height", line_color="gray", line_alpha=0.4))
-        r3 = self._line(nyq, self.open_loop, "x", "y", "ω > 0", color)
+        self._line(nyq, self.open_loop, "x", "y", "ω > 0", color)
         flip = CDSView()
         r4 = GlyphRenderer(data_source=self.open_loop, view=flip, name="ω < 0 (mirror)",
                            glyph=Line(x="x", y="ny", line_color=color, line_dash="dashed",
@@ -247,11 +252,13 @@ class ObserverFigures:
     def _build_freq(self):
         label, color, w = self.label, self.color, self.ranges["w"]
         mag = _fig(f"{label}: plant T_M' → ω_M (dB)", x_range=w, x_axis_type="log")
-        r1 = self._line(mag, self.freq, "w", "bare_db", "without observer", COLORS["bare"])
+        r1 = self._line(mag, self.freq, "w", "bare_db", "without observer", COLORS["bare"],
+                        "dashed")
         r2 = self._line(mag, self.freq, "w", "obs_db", "with observer", color)
         _hover(mag, [r1, r2], "ω", "w")
         phase = _fig("phase (deg)", x_range=w, x_axis_type="log", height=170)
-        r3 = self._line(phase, self.freq, "w", "bare_deg", "without observer", COLORS["bare"])
+        r3 = self._line(phase, self.freq, "w", "bare_deg", "without observer", COLORS["bare"],
+                        "dashed")
         r4 = self._line(phase, self.freq, "w", "obs_deg", "with observer", color)
         _hover(phase, [r3, r4], "ω", "w")
         for f in (mag, phase):
@@ -267,11 +274,11 @@ class ObserverFigures:
         phase.yaxis.axis_label = "phase (deg)"
         closed = _fig(f"{label}: closed loop (dB)", x_range=w, x_axis_type="log")
         rs = [self._line(closed, self.freq, "w", "ref_db", "ω_ref → ω_L", color),
-              self._line(closed, self.freq, "w", "load_db", "T_L → ω_L", COLORS["M"]),
+              self._line(closed, self.freq, "w", "load_db", "T_L → ω_L", COLORS["M"], "dashed"),
               self._line(closed, self.freq, "w", "pi_ref_db", "PI: ω_ref → ω_L", COLORS["pi"],
-                    "dashed", 1),
+                         "dotted", 1.5),
               self._line(closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
-                    "dashed", 1)]
+                         "dashdot", 1.5)]
         _hover(closed, rs, "ω", "w")
         closed.xaxis.axis_label = "ω (rad/s)"
         closed.yaxis.axis_label = "|ω_L/ω_ref| (dB), |ω_L/T_L| (dB re 1 rad/s per N m)"
@@ -360,13 +367,14 @@ class ObserverFigures:
         f = _fig(f"{self.label}: coefficient diagram", y_axis_type="log", height=300,
                  x_range=DataRange1d(flipped=True, syncable=False))
         rs = []
-        for kind, dash, c in (("nominal", "solid", self.color), ("real", "dashed", "black")):
+        for kind, dash, limit, c in (("nominal", "solid", "dotted", self.color),
+                                     ("real", "dashed", "dotdash", "black")):
             a, g = self.cdm[f"a_{kind}"], self.cdm[f"g_{kind}"]
             rs += [self._line(f, a, "i", "a", f"a_i/a_0 {kind}", c, dash),
-                   self._line(f, g, "i", "g", f"γ_i {kind}", COLORS["M"], dash),
-                   self._line(f, g, "i", "gs", f"γ_i* {kind}", COLORS["bare"], dash, 1)]
+                   self._line(f, g, "i", "g", f"γ_i {kind}", COLORS["gamma"], dash),
+                   self._line(f, g, "i", "gs", f"γ_i* {kind}", COLORS["bare"], limit, 1.5)]
             f.scatter("i", "a", source=a, color=c, size=5)
-            f.scatter("i", "g", source=g, color=COLORS["M"], size=5)
+            f.scatter("i", "g", source=g, color=COLORS["gamma"], size=5, marker="square")
         _hover(f, rs, "i", "i")
         f.xaxis.axis_label = "i (coefficient of s^i); stable if γ_i > 1.12 γ_i*"
         f.yaxis.axis_label = "a_i / a_0 and γ_i (log scale)"

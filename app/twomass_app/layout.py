@@ -92,9 +92,15 @@ PRESENT_ORDER_CSS = """:host > div:nth-of-type(1), :host > div:nth-of-type(2) { 
 TABS_WRAP_CSS = ".bk-header, .bk-headers-wrapper, .bk-headers { flex-wrap: wrap; }"
 
 
+#: A focus ring a keyboard user sees (3 px, 7:1 on white), on every control and tab header.
+FOCUS_CSS = """:focus-visible, .noUi-handle:focus, .bk-tab:focus-visible {
+  outline: 3px solid #00457a !important; outline-offset: 2px; }"""
+
+
 def touch(widget):
-    """``widget`` with :data:`TOUCH_CSS` among its stylesheets (returned)."""
-    widget.stylesheets = [*widget.stylesheets, TOUCH_CSS]
+    """``widget`` with :data:`TOUCH_CSS` and :data:`FOCUS_CSS` among its stylesheets
+    (returned)."""
+    widget.stylesheets = [*widget.stylesheets, TOUCH_CSS, FOCUS_CSS]
     return widget
 
 
@@ -118,4 +124,4 @@ def drawer(*objects, width: int) -> pn.Card:
     """The controls' drawer: a card titled "Parameters", ``width`` px wide and open (the
     screen's width, and folded, on a narrow screen)."""
     return pn.Card(*objects, title="Parameters", collapsible=True, collapsed=False,
-                   name=DRAWER, width=width, stylesheets=[FILL_CSS, TOUCH_CSS])
+                   name=DRAWER, width=width, stylesheets=[FILL_CSS, TOUCH_CSS, FOCUS_CSS])
