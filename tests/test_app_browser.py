@@ -140,6 +140,8 @@ def test_page_loads_clean_local_only_and_url_has_full_state(app_page, query_keys
             assert d[k] == "none"
         elif k == "presentation":
             assert d[k] == "off"
+        elif k == "pin":
+            assert d[k] == ""
         elif k == "torque_limit":
             assert float(d[k]) == default.torque_limit
         elif k == "slow_r":
@@ -375,7 +377,8 @@ def test_copy_link_copies_the_full_state_of_the_page(app_page, query_keys):
     p.keyboard.press("Enter")
     p.wait_for_function("async () => (await navigator.clipboard.readText()) === location.href",
                         timeout=TIMEOUT_MS, polling=100)
-    copied = dict(parse_qsl(urlparse(p.evaluate("() => navigator.clipboard.readText()")).query))
+    copied = dict(parse_qsl(urlparse(p.evaluate("() => navigator.clipboard.readText()")).query,
+                               keep_blank_values=True))
     assert list(copied) == list(query_keys)
     assert copied["inertia_ratio"] == "3.0" and copied["err_JL"] == "-0.1"
     assert app_page.dialogs == []                     # no prompt: the clipboard took it

@@ -740,7 +740,10 @@ class Run:
         async def on_disabled(mids, how):
             for mid in mids:
                 lo, hi = decode(c.get(c.server, mid, "start")), decode(c.get(c.server, mid, "end"))
-                mid_value = float(f"{(lo + 0.37 * (hi - lo)):.3g}")
+                if lo is None or hi is None:      # a number box without bounds (a typed entry)
+                    mid_value = 1.5
+                else:
+                    mid_value = float(f"{(lo + 0.37 * (hi - lo)):.3g}")
                 await self.case("disabled: a value in range",
                                 f"{self._who(mid)}.value={mid_value} ({how})", self.names(mid),
                                 True, [changed(mid, "value", mid_value)], model=mid, attr="value")
@@ -870,7 +873,7 @@ class Run:
 #: Buttons that walk or reset the page's history (``views.HistoryView``).
 #: Buttons that change the state when enabled: the history's and the paper guide's.
 HISTORY_BUTTONS = ("Undo", "Redo", "Reset to defaults", "Reset to preset", "‹ Previous",
-                   "Next ›", "Back to the figure")
+                   "Next ›", "Back to the figure", "Pin this run (A)", "Unpin")
 
 
 def _after(seconds: float):

@@ -144,6 +144,7 @@ def url_state(search: str) -> tuple[tm.Scenario, str]:
     q.pop("annotations", None)             # what only the page shows
     q.pop("figure", None)
     q.pop("presentation", None)
+    q.pop("pin", None)
     kw = {}
     for k, v in q.items():
         if k in ("reference_path",):

@@ -57,9 +57,9 @@ def _assert_valid(state):
 # =====================================================================================
 def test_state_has_one_parameter_per_scenario_field_plus_the_page_keys(state_mod):
     params = [p for p in state_mod.DashboardState.param if p != "name"]
-    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation"))
+    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation", "pin"))
     assert state_mod.FIELDS == SCENARIO_FIELDS
-    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation")
+    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation", "pin")
 
 
 def test_state_defaults_are_scenario_defaults(state_mod):
@@ -112,6 +112,7 @@ def _value_strategies():
     strat["view"] = st.sampled_from(["both", "fast", "slow"])
     strat["annotations"] = st.sampled_from(["on", "off"])
     strat["presentation"] = st.sampled_from(["off", "on"])
+    strat["pin"] = st.sampled_from(["", "inertia_ratio=0.2", "inertia_ratio=1.0&err_JL=0.3"])
     strat["figure"] = st.sampled_from(["none", "14a", "14b", "14c", "14d", "15a", "15b", "15c",
                                        "15d"])
     return st.fixed_dictionaries(strat)
@@ -124,7 +125,7 @@ def test_to_query_default_holds_every_key_in_order(state_mod):
     d = dict(pairs)
     assert d["torque_limit"] == "1.2" and d["slow_r"] == "p" and d["anti_windup"] == "false"
     assert d["view"] == "both" and d["annotations"] == "on" and d["figure"] == "none"
-    assert d["presentation"] == "off"
+    assert d["presentation"] == "off" and d["pin"] == ""
 
 
 def test_special_values_in_query(state_mod):
@@ -177,6 +178,13 @@ BAD_CASES = [
     ("anti_windup=maybe&err_JL=0.3", ["anti_windup"], dict(anti_windup=False, err_JL=0.3)),
     ("annotations=maybe&err_JL=0.3", ["annotations", "on, off"],
      dict(annotations="on", err_JL=0.3)),
+    ("pin=inertia_ratio%3Dabc&err_JL=0.3", ["pin", "inertia_ratio", "not a number"],
+     dict(pin="", err_JL=0.3)),
+    ("pin=view%3Dslow&err_JL=0.3", ["pin", "view", "not a field"], dict(pin="", err_JL=0.3)),
+    ("pin=t_end%3D10&err_JL=0.3", ["pin", "not a valid combination"], dict(pin="", err_JL=0.3)),
+    ("pin=t_end%3D1000%26K_s%3D79710&err_JL=0.3", ["pin", "integration steps"],
+     dict(pin="", err_JL=0.3)),
+    ("pin=" + "a" * 1200 + "&err_JL=0.3", ["pin", "1200 characters"], dict(pin="", err_JL=0.3)),
     ("presentation=yes&err_JL=0.3", ["presentation", "off, on"],
      dict(presentation="off", err_JL=0.3)),
     ("figure=16z&err_JL=0.3", ["figure", "none, 14a, 14b"], dict(figure="none", err_JL=0.3)),
@@ -209,6 +217,9 @@ GOOD_CASES = [
     # a figure by link keeps the link's fields (its caption lists what differs)
     ("figure=15c&err_JL=0.3", dict(figure="15c", err_JL=0.3, inertia_ratio=1.0)),
     ("presentation=on&view=slow", dict(presentation="on", view="slow")),
+    # a pin is kept as the fields that differ from the defaults (and R0)
+    ("pin=err_JL%3D0.3%26inertia_ratio%3D0.2", dict(pin="inertia_ratio=0.2&err_JL=0.3")),
+    ("pin=err_JL%3D0.2", dict(pin="inertia_ratio=1.0")),
     ("t_end=20&disturbance_time=10", dict(t_end=20.0, disturbance_time=10.0)),
     ("inertia_ratio=0.2&err_JL=-0.3&backlash=0.02&torque_limit=off&view=both",
      dict(inertia_ratio=0.2, err_JL=-0.3, backlash=0.02, torque_limit=math.inf, view="both")),

@@ -15,6 +15,7 @@ from .compute import OBSERVERS
 from .controls import refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .guide import GuideView
+from .pin import PinView
 from .layout import (FIRST_LAST_CSS, FLOW_CSS, FOCUS_CSS, PLOTS_FIRST_CSS, PRESENT_ORDER_CSS,
                      TABS_WRAP_CSS, TOUCH_CSS, touch)
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
@@ -198,6 +199,7 @@ class CompareView(pn.viewable.Viewer):
         self.columns = {o: ObserverColumn(store, o, ranges) for o in OBSERVERS}
         self.verdict = VerdictView(store)
         self.guide = GuideView(store)
+        self.pin = PinView(store, {o: c.figs for o, c in self.columns.items()})
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
@@ -259,7 +261,7 @@ class CompareView(pn.viewable.Viewer):
         if getattr(self, "_panel", None) is None:
             on = self.store.state.presentation == "on"
             self._panel = pn.Column(
-                self.guide, self.verdict.summary,
+                self.guide, self.pin, self.verdict.summary,
                 pn.Row(*self.columns.values(), sizing_mode="stretch_width",
                        stylesheets=[FLOW_CSS]),
                 self.verdict, sizing_mode="stretch_width",

@@ -196,8 +196,8 @@ class _Composite(pn.viewable.Viewer):
         self._quiet = False
         store.state.param.watch(lambda event: self.show(), name)
 
-    def _watch(self, widget, handler, check=None):
-        _guard(self.store, widget, self.label, check, self.field)
+    def _watch(self, widget, handler, check=None, label=None):
+        _guard(self.store, widget, label or self.label, check, self.field)
         widget.param.watch(lambda event: None if self._quiet else handler(event.new), "value")
         return widget
 
@@ -232,15 +232,20 @@ class _Composite(pn.viewable.Viewer):
             _checked(self.field, float(v) / scale)
             return v
 
-        self.typed = self._watch(box, self._typed_changed, check=check)
+        # its notices name it "<label>, typed" (the slider's name its slider)
+        self.typed = self._watch(box, self._typed_changed, check=check,
+                                 label=f"{self.label}, typed")
         return self.typed
 
     def _typed_changed(self, v) -> None:
+        label = f"{self.label}, typed"
         if not _finite(v):
-            self._refused(f"{v!r} is not a number")
+            self.store.refuse(label, f"{v!r} is not a number")
+            self.show()
         elif self.typed.disabled:
-            self._refused(f"{v!r} refused: the value is the design's (or off) while the "
-                          "checkbox is checked")
+            self.store.refuse(label, f"{v!r} refused: the value is the design's (or off) while "
+                              "the checkbox is checked")
+            self.show()
         else:
             self._set(clean(float(v) / self._scale))
 

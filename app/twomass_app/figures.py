@@ -56,6 +56,18 @@ def _line(f, src, x, y, label, color, dash="solid", width=2, view=None):
     return r
 
 
+#: The pinned run's lines: wide, faint and grey, drawn below the current run's.
+PINNED = {"line_color": "#7a7a7a", "line_alpha": 0.45, "line_width": 4}
+
+
+def _pinned_line(f, src, x, y):
+    """A pinned-run line of ``f`` (unnamed: not in the legend), under the other lines."""
+    r = GlyphRenderer(data_source=src, view=CDSView(), level="underlay",
+                      glyph=Line(x=x, y=y, **PINNED))
+    f.renderers.insert(0, r)
+    return r
+
+
 def legend_html(fig) -> str:
     """A legend for a figure as HTML (drawn once by the browser, not on every canvas paint).
 
@@ -146,6 +158,11 @@ class ObserverFigures:
         self.crossings = ColumnDataSource(name=f"crossings_{o}", data={
             "w": [], "db": [], "deg": [], "x": [], "y": [], "kind": []})
         self.levels = ColumnDataSource(name=f"phase_levels_{o}", data={"y": []})
+        # the pinned run "A" (faint grey, no legend entry: the pin's line says what it is)
+        self.pinned_time = ColumnDataSource(name=f"pinned_time_{o}",
+                                            data={"t": [], "omega_L": [], "T_M": []})
+        self.pinned_freq = ColumnDataSource(name=f"pinned_freq_{o}",
+                                            data={"w": [], "obs_db": [], "ref_db": []})
         self.annotated = ColumnDataSource(name=f"annotations_{o}",
                                           data={"x": [], "y": [], "marker": []})
         self.marks, self.limits, self.annotation_marks = [], [], {}
@@ -179,6 +196,19 @@ class ObserverFigures:
             if self._res is not None:
                 self._marks(self._res, group)
         return self._figs[group]
+
+    def pin(self, res) -> None:
+        """Show the pinned run's ω_L, T_M, observed plant and ω_ref → ω_L (``res``: its
+        ``compute.Results``; None: no pin). Call inside ``pn.io.hold()``."""
+        o = self.observer
+        if res is None:
+            self.pinned_time.data = {"t": [], "omega_L": [], "T_M": []}
+            self.pinned_freq.data = {"w": [], "obs_db": [], "ref_db": []}
+            return
+        cols = {k: res.time[o][k] for k in ("t", "omega_L", "T_M")}
+        rows = shown_rows(cols)
+        self.pinned_time.data = {k: np.asarray(v)[rows] for k, v in cols.items()}
+        self.pinned_freq.data = {k: res.freq[o][k] for k in ("w", "obs_db", "ref_db")}
 
     def present(self, on: bool) -> None:
         """Presentation mode on or off for every built figure and those built later (call
@@ -280,6 +310,8 @@ class ObserverFigures:
               self._line(closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
                          "dashdot", 1.5)]
         _hover(closed, rs, "ω", "w")
+        _pinned_line(mag, self.pinned_freq, "w", "obs_db")
+        _pinned_line(closed, self.pinned_freq, "w", "ref_db")
         closed.xaxis.axis_label = "ω (rad/s)"
         closed.yaxis.axis_label = "|ω_L/ω_ref| (dB), |ω_L/T_L| (dB re 1 rad/s per N m)"
         _legend(closed)
@@ -312,6 +344,8 @@ class ObserverFigures:
             rs = [self._line(f, self.time, "t", col, name, COLORS[c], dash, width)
                   for col, name, c, dash, width in lines]
             _hover(f, rs, "t", "t")
+        for f, col in ((speed, "omega_L"), (torque, "T_M")):
+            _pinned_line(f, self.pinned_time, "t", col)
         speed.xaxis.axis_label = "t (s)"
         speed.yaxis.axis_label = "speed (rad/s)"
         torque.yaxis.axis_label = "torque (N m)"

@@ -70,10 +70,10 @@ PLOTS_FIRST_CSS = f"""{_NARROW} {{
 }}"""
 
 
-#: A column whose first child (the paper guide above the Compare tab) goes last on a narrow
-#: screen, after the plots.
+#: A column whose first two children (the paper guide and the pin above the Compare tab) go
+#: last on a narrow screen, after the plots.
 FIRST_LAST_CSS = f"""{_NARROW} {{
-  :host > div:first-of-type {{ order: 1; }}
+  :host > div:nth-of-type(-n+2) {{ order: 1; }}
 }}"""
 
 
@@ -82,9 +82,9 @@ FIRST_LAST_CSS = f"""{_NARROW} {{
 #: falls back to its normal size.
 PRESENT_CSS = """:host { --tm-table-font: 17px; --tm-note-font: 16px; --tm-text-font: 17px;
                       --tm-title-font: 19px; }"""
-#: Presentation mode: the first child of the Compare tab's column (the paper guide) and the
-#: verdict's line go below the plots.
-PRESENT_ORDER_CSS = """:host > div:nth-of-type(1), :host > div:nth-of-type(2) { order: 1; }"""
+#: Presentation mode: the first three children of the Compare tab's column (the paper guide,
+#: the pin and the verdict's line) go below the plots.
+PRESENT_ORDER_CSS = """:host > div:nth-of-type(-n+3) { order: 1; }"""
 
 
 #: Tab headers wrap onto more lines when the tabs are narrower than their headers (a zoomed

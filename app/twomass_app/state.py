@@ -29,9 +29,9 @@ PRESENTATION = ("off", "on")
 _DEFAULT = tm.Scenario()
 #: Query keys, in URL order: the Scenario fields (minus observer), then what only the page
 #: shows (:data:`PAGE_KEYS`: the view, the annotations, the paper's figure followed, the
-#: presentation mode).
+#: presentation mode, the pinned run "A" as a query of its own: :func:`parse_pin`).
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
-PAGE_KEYS = ("view", "annotations", "figure", "presentation")
+PAGE_KEYS = ("view", "annotations", "figure", "presentation", "pin")
 QUERY_KEYS = FIELDS + PAGE_KEYS
 MAX_NOTICE_VALUE = 40
 #: Longest number text a link may hold (a float needs at most ~25 characters).
@@ -130,6 +130,9 @@ class DashboardState(param.Parameterized):
     presentation = param.Selector(default="off", objects=list(PRESENTATION),
                                   label="Presentation",
                                   doc="Larger fonts, tables folded, the plots first")
+    pin = param.String(default="", label="Pinned run",
+                       doc="The pinned run A: the fields that differ from the defaults, as a "
+                           "query ('' for none)")
 
     def scenario(self, observer: str = "fast") -> tm.Scenario:
         """The twomass.Scenario of this state for one observer (may raise ValueError)."""
@@ -181,9 +184,56 @@ def _shown(text: str) -> str:
     return repr(text)
 
 
+#: Longest pinned-run query (every field written out is ~400 characters).
+MAX_PIN_TEXT = 1000
+
+
+def pin_query(values: dict) -> str:
+    """The pinned-run text of a set of fields: those that differ from the defaults, and always
+    the inertia ratio (so that a pin of the defaults is not empty), as a query string."""
+    default = {k: getattr(_DEFAULT, k) for k in FIELDS}
+    return urlencode([(k, _format(k, values[k])) for k in FIELDS
+                      if k == "inertia_ratio" or not same(values[k], default[k])])
+
+
+def parse_pin(text: str) -> tuple[dict | None, str | None]:
+    """The fields of a pinned run (the defaults with the pin's fields), or None and why not.
+
+    The pin is read as a link is (:func:`parse_query`), and refused as a whole when any of its
+    fields is refused, it names a page key, or its fields make no valid Scenario: a pinned run
+    is a run that was on screen.
+    """
+    if not isinstance(text, str) or len(text) > MAX_PIN_TEXT:
+        return None, f"the pinned run is not a query of at most {MAX_PIN_TEXT} characters"
+    items = parse_qs(text, keep_blank_values=True)
+    other = [k for k in items if k not in FIELDS]
+    if other:
+        return None, f"the pinned run holds {_shown(other[0])}, which is not a field"
+    values, notices = parse_query(text)
+    if notices:
+        return None, "the pinned run: " + "; ".join(n.replace("; using the default", "")
+                                                    for n in notices)
+    fields = {**{k: getattr(_DEFAULT, k) for k in FIELDS}, **values}
+    try:
+        tm.Scenario(**fields)
+    except ValueError as exc:
+        return None, f"the pinned run is not a valid combination: {exc}"
+    steps = run_steps(fields)
+    if steps > MAX_RUN_STEPS:         # what the page would not compute for its own state
+        return None, (f"the pinned run needs {steps:,} integration steps per simulation, more "
+                      f"than {MAX_RUN_STEPS:,}")
+    return fields, None
+
+
 def _parse_value(name, text):
     """Returns (value, note); value None with a note means: keep the default."""
     t = text.strip()
+    if name == "pin":
+        if t == "":
+            return "", None
+        fields, why = parse_pin(t)
+        return (None, f"pin: {why} (nothing pinned)") if fields is None else \
+            (pin_query(fields), None)
     choices = _CHOICES.get(name)
     if choices is not None:
         return (t, None) if t in choices else (None, f"{name}={_shown(text)} is not one of "
@@ -236,6 +286,13 @@ def check_value(name: str, value):
         if not isinstance(value, str) or value not in choices:
             raise ValueError(f"must be one of {', '.join(choices)}, got {_shown(str(value))}")
         return value
+    if name == "pin":
+        if value == "":
+            return value
+        fields, why = parse_pin(value)
+        if fields is None:
+            raise ValueError(why)
+        return pin_query(fields)
     if name == "anti_windup":
         if not isinstance(value, bool):
             raise ValueError(f"must be true or false, got {_shown(str(value))}")
@@ -414,7 +471,7 @@ def parse_query(query) -> tuple[dict, list[str]]:
         if len(texts) != 1:
             notices.append(f"{key} given {len(texts)} times; using the default")
             continue
-        if len(texts[0]) > MAX_QUERY_VALUE:
+        if len(texts[0]) > (MAX_PIN_TEXT if key == "pin" else MAX_QUERY_VALUE):
             notices.append(f"{key}: a value of {len(texts[0])} characters is too long; "
                            "using the default")
             continue
