@@ -10,12 +10,14 @@ from twomass_app.compat import (KEYBOARD_JS, PAINT_SHIMS_JS, quiet_refused_clien
 from twomass_app.dashboard import Dashboard
 from twomass_app.layout import DRAWER_JS, PAGE_TEMPLATE
 from twomass_app.views import HISTORY_KEYS_JS
-from twomass_app.startup import freeze_startup_heap, log_threading_layer
+from twomass_app.startup import (freeze_startup_heap, log_threading_layer,
+                                 quiet_closed_websockets)
 
 pn.extension(notifications=False)
 logging.getLogger("twomass.app").setLevel(logging.INFO)
 log_threading_layer()             # once per process: "numba threading layer: omp"
 freeze_startup_heap(IOLoop.current())   # once per process: the start leaves the collector
+quiet_closed_websockets(IOLoop.current().asyncio_loop)   # a page closed mid-update: one line
 quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback
 serialize_without_defaults()      # a page's pull: Bokeh's defaults are not computed to be dropped
 

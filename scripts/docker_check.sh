@@ -213,7 +213,8 @@ with sync_playwright() as p:
         problems.append(f"the container's map process failed (exit {proc.returncode})")
     for k, page in enumerate(drawn):
         before = page.evaluate(IMAGE)
-        page.locator("select").filter(has_text="IAE").first.select_option(label="IAE")
+        page.locator("select").filter(has_text="IAE").first.select_option(
+            label="IAE ∫|ω_ref − ω_L| dt (rad)")
         try:
             page.wait_for_function(f"() => {{ const now = ({IMAGE})(); return now && now !== "
                                    f"{before!r}; }}", timeout=30000)

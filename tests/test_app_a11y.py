@@ -105,6 +105,11 @@ def test_tab_headers_switch_from_the_keyboard(page):
     page.keyboard.press("Enter")
     assert wait_until(lambda: (_focused(page) or {}).get("name") == "Time responses", TIMEOUT_S)
     assert not wait_settled(lambda: screen_mismatches(page))
+    # every sub-tab visited has its data in the page (nothing still on its way when it closes)
+    assert wait_until(lambda: page.evaluate("""() => { const d = Bokeh.documents[0];
+        return ['freq', 'poles_real', 'cdm_a_real', 'open_loop'].every(k => ['fast', 'slow']
+          .every(o => { const s = d.get_model_by_name(k + '_' + o);
+            return s && Object.values(s.data).some(c => c.length > 0); })); }"""), TIMEOUT_S)
     assert page.errors == []
 
 

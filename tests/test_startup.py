@@ -105,3 +105,36 @@ def test_the_app_serializes_without_computing_dropped_defaults():
     assert re.search(r"^from twomass_app\.compat import \([^)]*\bserialize_without_defaults\b",
                      main, re.M)
     assert "\nserialize_without_defaults()" in main
+
+
+def test_a_write_to_a_closed_page_is_one_log_line_and_other_errors_go_on(caplog):
+    # the loop's handler for unretrieved task exceptions: a websocket its browser closed is
+    # one INFO line (no traceback); any other exception reaches the previous handler
+    import asyncio
+    import logging
+
+    from tornado.websocket import WebSocketClosedError
+
+    from twomass_app.startup import quiet_closed_websockets
+
+    loop = asyncio.new_event_loop()
+    seen = []
+    loop.set_exception_handler(lambda lp, ctx: seen.append(ctx["exception"]))
+    try:
+        quiet_closed_websockets(loop)
+        with caplog.at_level(logging.INFO, logger="twomass.app"):
+            loop.call_exception_handler({"message": "Task exception was never retrieved",
+                                         "exception": WebSocketClosedError()})
+        assert seen == [] and "a page closed while an update was sent" in caplog.text
+        other = ValueError("a real fault")
+        loop.call_exception_handler({"message": "boom", "exception": other})
+        assert seen == [other]
+    finally:
+        loop.close()
+
+
+def test_the_app_quiets_closed_websockets():
+    from conftest import REPO_ROOT
+
+    assert "quiet_closed_websockets(IOLoop.current().asyncio_loop)" in (
+        REPO_ROOT / "app" / "main.py").read_text()

@@ -217,3 +217,35 @@ def log_threading_layer() -> str:
                             "thread-safe layer", layer)
         _layer = layer
         return layer
+
+
+def _closed_socket(exc) -> bool:
+    """The error of a write to a websocket its browser has already closed."""
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    return isinstance(exc, (WebSocketClosedError, StreamClosedError))
+
+
+def quiet_closed_websockets(loop) -> None:
+    """A page closed while the server was still sending it an update (a student shutting a
+    laptop, a tab closed mid-update): one log line instead of Panel's unretrieved task's two
+    tracebacks. Any other unhandled task exception goes to the loop's previous handler.
+
+    Parameters
+    ----------
+    loop : asyncio.AbstractEventLoop
+        The server's loop (``IOLoop.current().asyncio_loop``).
+    """
+    previous = loop.get_exception_handler()
+
+    def handler(lp, context):
+        if _closed_socket(context.get("exception")):
+            log.info("a page closed while an update was sent to it; the update was dropped")
+            return
+        if previous is not None:
+            previous(lp, context)
+        else:
+            lp.default_exception_handler(context)
+
+    loop.set_exception_handler(handler)
