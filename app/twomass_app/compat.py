@@ -266,7 +266,8 @@ try {
 
 
 #: Keyboard and screen-reader access to BokehJS's tabs and sliders (run on
-#: ``document_ready``; kept up after every document change, at most every 150 ms).
+#: ``document_ready``; kept up after a document change that can add, show, switch or disable
+#: controls, when the page is next idle (within 1 s): not after new data or text).
 KEYBOARD_JS = r"""
 if (!window.__twomass_keyboard) {
   window.__twomass_keyboard = true;
@@ -329,9 +330,18 @@ if (!window.__twomass_keyboard) {
     }
   };
   let pending = null;
-  const later = () => { if (pending === null) pending = setTimeout(() => { pending = null; fix(); }, 150); };
-  fix();
-  for (const doc of Bokeh.documents) doc.on_change(later);
+  // when the page is idle (within 1 s), not in the middle of building or painting it
+  const later = () => { if (pending === null) pending = requestIdleCallback(
+    () => { pending = null; fix(); }, {timeout: 1000}); };
+  later();
+  // only changes that can add, show, switch or disable what it fixes (not new data or text:
+  // a key press's updates would cost a walk of every shadow root each)
+  const WATCH = new Set(['active', 'disabled', 'tabs', 'objects', 'children', 'visible',
+                         'collapsed', 'title', 'labels', 'stylesheets', 'css_classes']);
+  const matters = (ev) => ev.attr !== undefined ? WATCH.has(ev.attr)
+    : ev.cols === undefined && ev.patches === undefined && ev.data === undefined
+      && ev.column_source === undefined;
+  for (const doc of Bokeh.documents) doc.on_change((ev) => { if (matters(ev)) later(); });
   document.addEventListener('keydown', (ev) => {
     const tab = ev.composedPath()[0];
     if (!(tab && tab.classList && tab.classList.contains('bk-tab'))) return;
