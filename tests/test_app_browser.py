@@ -17,6 +17,7 @@ import pytest
 
 import twomass as tm
 from _shown import assert_shown, columns_of
+from conftest import wait_until
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
@@ -190,11 +191,21 @@ def test_keyboard_slider_changes_plot_data_and_url(app_page, query_keys):
     err = float(dict(app_page.query())["err_JL"])
     assert err == pytest.approx(0.23, abs=1e-9)
     assert [k for k, _ in app_page.query()] == list(query_keys)
+    # the URL follows the state at once, the plots when its computation arrives: poll until
+    # the page shows the simulation of the URL's state (the last key press's)
+    def matches():
+        try:
+            _assert_page_matches(app_page, tm.Scenario(observer="fast", err_JL=err), "time_fast")
+            _assert_page_matches(app_page, tm.Scenario(observer="slow", err_JL=err), "time_slow",
+                                 cols=("omega_L", "T_M"))
+        except AssertionError:
+            return False
+        return True
+
+    assert wait_until(matches, TIMEOUT_MS / 1000)
     after = app_page.column("omega_L")
     assert before.shape != after.shape or not np.allclose(before, after)
     _assert_page_matches(app_page, tm.Scenario(observer="fast", err_JL=err), "time_fast")
-    _assert_page_matches(app_page, tm.Scenario(observer="slow", err_JL=err), "time_slow",
-                         cols=("omega_L", "T_M"))
     # the URL is replaced, not pushed: no history entry per update
     assert p.evaluate("() => window.history.length") == history
     app_page.assert_clean()
