@@ -63,12 +63,13 @@ def make_rhs(scenario):
     return rhs, torques
 
 
-def reference(scenario, t_eval, *, method="DOP853", rtol=1e-13, atol=1e-14):
-    """Integrate in two pieces split at the load step; returns (ω_M, ω_L) on t_eval."""
+def reference(scenario, t_eval, *, method="DOP853", rtol=1e-13, atol=1e-14, states=2):
+    """Integrate in two pieces split at the load step; returns the first ``states`` states
+    on t_eval: (ω_M, ω_L), with 3 also the shaft twist θ (of [ω_M, ω_L, θ, x_I, z])."""
     rhs, _ = make_rhs(scenario)
     t_d, t_end = scenario.disturbance_time, scenario.t_end
     x = np.zeros(5)
-    out = np.full((2, len(t_eval)), np.nan)
+    out = np.full((states, len(t_eval)), np.nan)
     pieces = [(0.0, t_d, 0.0), (t_d, t_end, scenario.disturbance_step)]
     for t0, t1, T_L in pieces:
         if t1 <= t0:
@@ -79,7 +80,7 @@ def reference(scenario, t_eval, *, method="DOP853", rtol=1e-13, atol=1e-14):
         if not sol.success:
             raise RuntimeError(sol.message)
         if mask.any():
-            out[:, mask] = sol.sol(t_eval[mask])[:2]
+            out[:, mask] = sol.sol(t_eval[mask])[:states]
         x = sol.y[:, -1]
     return out
 

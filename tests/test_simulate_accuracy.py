@@ -76,6 +76,25 @@ def test_paper_conditions_match_reference(observer, inertia_ratio):
     assert err <= 1e-6          # regression guard: the engine achieves ~1e-8
 
 
+@pytest.mark.parametrize("observer", ["fast", "slow"])
+def test_shaft_twist_matches_reference(observer):
+    """The recorded twist θ is the reference's third state (θ' = ω_M − ω_L) to the speeds'
+    accuracy: the same integrator step carries all three states. With the default backlash
+    b = 0.01 the twist crosses ±b, where T_s = K_s dz(θ, b) switches: both sides are checked
+    (|θ| < b with T_s = 0, |θ| > b with T_s = K_s (θ ∓ b))."""
+    s = Scenario(observer=observer)
+    r = simulate(s)
+    ref = reference(s, r.t, states=3)
+    assert np.max(np.abs(r.theta - ref[2])) <= 1e-6
+    K_s, b = s.real_plant().K_s, s.backlash
+    inside = np.abs(r.theta) < b
+    assert inside.any() and (~inside).any()
+    assert np.all(r.T_s[inside] == 0.0)
+    out = ~inside
+    assert np.allclose(r.T_s[out], K_s * (r.theta[out] - np.sign(r.theta[out]) * b),
+                       rtol=0, atol=1e-12)
+
+
 def test_paper_default_signals_consistent():
     """The recorded channels obey the model's algebraic relations."""
     s = Scenario()

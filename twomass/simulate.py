@@ -73,6 +73,9 @@ class SimResult:
         Applied motor torque, shaft torque and load torque (N m).
     d_hat : numpy.ndarray
         Observer estimate d̂ (N m).
+    theta : numpy.ndarray
+        Shaft twist θ = θ_M − θ_L (rad), θ' = ω_M − ω_L (Fig. 3); with backlash b the shaft
+        carries torque only for |θ| > b.
     metrics : dict
         See :func:`compute_metrics`.
     diverged_at : float
@@ -89,6 +92,7 @@ class SimResult:
     T_s: np.ndarray
     T_L: np.ndarray
     d_hat: np.ndarray
+    theta: np.ndarray
     metrics: dict = field(default_factory=dict)
     diverged_at: float = math.inf
 
@@ -312,7 +316,7 @@ def simulate(scenario: Scenario, *, n_points: int = 2001) -> SimResult:
     return SimResult(scenario=scenario, t=t, omega_ref=np.full_like(t, scenario.ref_step),
                      omega_M=samples(rec[0]), omega_L=samples(rec[1]), T_M=samples(rec[2]),
                      T_s=samples(rec[3]), T_L=samples(rec[5]), d_hat=samples(rec[4]),
-                     metrics=_metric_dict(out), diverged_at=diverged)
+                     theta=samples(rec[6]), metrics=_metric_dict(out), diverged_at=diverged)
 
 
 def simulate_batch(scenarios: Iterable[Scenario]) -> dict[str, np.ndarray]:

@@ -13,15 +13,18 @@ import panel as pn
 
 from .compat import guard_client_changes, skip_server_debounce
 from .compute import OBSERVERS
-from .controls import refusal
+from .controls import plain, refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .guide import GuideView
-from .pin import PinView
 from .layout import (FIRST_LAST_CSS, FLOW_CSS, FOCUS_CSS, PLOTS_FIRST_CSS, PRESENT_ORDER_CSS,
-                     TABS_WRAP_CSS, TOUCH_CSS, touch)
+                     STICKY_CSS, TABS_WRAP_CSS, TOUCH_CSS, WRAP_CSS, touch)
+from .machine import Machine, Player
+from .pin import PinView
 from .tables import (annotation_html, comparison_html, comparison_summary, gains_html,
                      gains_rows, stability_html, table_pane)
 
+#: The machine switch's labels (``state.machine``).
+MACHINE_OPTIONS = {"machine hidden": "off", "show the machine (animated)": "on"}
 SUB_TABS = ("Time responses", "Frequency responses", "Poles", "Coefficient diagram", "Stability")
 
 
@@ -108,6 +111,8 @@ class ObserverColumn(pn.viewable.Viewer):
         self.stability_text = table_pane(name=f"stability_{observer}")
         self._pending = set(GROUPS)         # groups whose data is not sent yet
         self.ready = False                  # the time responses are not in the page yet
+        self.machine = None                 # its animated machine (.machine.Machine), once shown
+        self._time_parts = None             # the time tab's legends and figures, once built
         presenting = store.state.presentation == "on"
         self.figs.presenting = presenting                     # then by present()
         # the table folds (folded in presentation mode)
@@ -133,12 +138,27 @@ class ObserverColumn(pn.viewable.Viewer):
         """Put a group's figures into its tab (built on first show: a small first document)."""
         box = self.boxes[group]
         if not box.objects:
+            if group == "time":
+                self._time_parts = [x for fig in self.figs.figures(group)
+                                    for x in _with_legend(fig)]
+                self.arrange_time()
+                return
             parts = [x for fig in self.figs.figures(group) for x in _with_legend(fig)]
-            if group == "time":                 # legend, speeds, the annotations' words, ...
-                parts.insert(4 if self.figs.presenting else 2, self.caption)
-            elif group == "stability":          # the plots, then what they say
+            if group == "stability":            # the plots, then what they say
                 parts.append(self.stability_text)
             box.objects = parts
+
+    def arrange_time(self) -> None:
+        """The time tab's parts in order: the machine (once built), the speeds' legend and
+        plot, the torques' legend and plot, and the annotations' words below the speeds (below
+        the torques in presentation mode)."""
+        if self._time_parts is None:
+            return                              # (not built yet: build() arranges it)
+        parts = list(self._time_parts)
+        parts.insert(4 if self.figs.presenting else 2, self.caption)
+        if self.machine is not None:
+            parts.insert(0, self.machine.layout)
+        self.boxes["time"].objects = parts
 
     def new_results(self) -> None:
         """All data are out of date: send what is on screen."""
@@ -160,6 +180,8 @@ class ObserverColumn(pn.viewable.Viewer):
         o = self.observer
         if "time" in groups and o in res.annotations:
             self.caption.object = annotation_html(o, res.annotations[o])
+        if "time" in groups and self.machine is not None and self.store.state.machine == "on":
+            self.machine.update(res)
         if "stability" in groups and o in res.stability:
             self.stability_text.object = stability_html(o, res.stability[o],
                                                         res.open_loop[o]["points"])
@@ -169,10 +191,7 @@ class ObserverColumn(pn.viewable.Viewer):
         annotations' words below the torque plot (call inside ``pn.io.hold()``)."""
         self.figs.present(on)
         self.gains_card.collapsed = on
-        box = self.boxes["time"]
-        if box.objects:
-            rest = [x for x in box.objects if x is not self.caption]
-            box.objects = rest[:4 if on else 2] + [self.caption] + rest[4 if on else 2:]
+        self.arrange_time()
 
     def annotate(self) -> None:
         """The annotations switched on or off (nothing is recomputed)."""
@@ -201,14 +220,21 @@ class CompareView(pn.viewable.Viewer):
         self.verdict = VerdictView(store)
         self.guide = GuideView(store)
         self.pin = PinView(store, {o: c.figs for o, c in self.columns.items()})
+        self.player = None              # the machines' player (.machine.Player), once shown
+        self.machine_switch = plain(store, "machine", options=MACHINE_OPTIONS)
+        self.machine_bar = pn.Row(self.machine_switch, sizing_mode="stretch_width",
+                                  stylesheets=[WRAP_CSS, STICKY_CSS], name="machine_bar")
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
         store.state.param.watch(self._on_view, "view")
         store.state.param.watch(self._on_annotations, "annotations")
         store.state.param.watch(self._on_presentation, "presentation")
+        store.state.param.watch(self._on_machine, "machine")
         if store.results is not None:
             self._on_results()
+        if store.state.machine == "on":
+            self._on_machine()
 
     @property
     def figs(self) -> dict:
@@ -218,8 +244,44 @@ class CompareView(pn.viewable.Viewer):
     def _on_results(self, *events) -> None:
         with pn.io.hold():
             self.ranges.fit(self.store.results)
+            if self.player is not None and self.store.state.machine == "on":
+                self.player.update(self.store.results)
             for column in self.columns.values():
                 column.new_results()
+
+    def _on_machine(self, *events) -> None:
+        """The machine shown or hidden: built the first time (both observers' drawings, the
+        player, the cursors on their time plots), then only shown or hidden."""
+        on = self.store.state.machine == "on"
+        res = self.store.results
+        with pn.io.hold():
+            if on and self.player is None:
+                machines = {o: Machine(o) for o in self.columns}
+                self.player = Player(machines, self.figs, self.store.jobs.doc)
+                self.machine_bar.objects = [self.machine_switch,
+                                            *[pn.pane.Bokeh(w, margin=0, sizing_mode=w.sizing_mode)
+                                              for w in self.player.widgets]]
+                for o, column in self.columns.items():
+                    column.machine = machines[o]
+                    column.arrange_time()
+            if self.player is None:
+                return
+            self._show_player()
+            for column in self.columns.values():
+                column.machine.layout.visible = on
+                if on and res is not None:
+                    column.machine.update(res)
+            if on and res is not None:
+                self.player.update(res)
+
+    def _show_player(self) -> None:
+        """The player is shown with the machine, while the time responses are (its cursor
+        is on them)."""
+        if self.player is not None:
+            tab = next(iter(self.columns.values())).tabs.active
+            shown = self.store.state.machine == "on" and tab == 0
+            for pane in self.machine_bar.objects[1:]:
+                pane.visible = shown
 
     def _on_tab(self, event) -> None:
         """Both columns show the same tab; its data is sent now if it changed while hidden.
@@ -232,6 +294,7 @@ class CompareView(pn.viewable.Viewer):
                 if column.tabs.active != event.new:   # (param.trigger fires even an equal value)
                     column.tabs.active = event.new
                 column.push()
+            self._show_player()
 
     def _on_annotations(self, *events) -> None:
         for column in self.columns.values():
@@ -262,7 +325,7 @@ class CompareView(pn.viewable.Viewer):
         if getattr(self, "_panel", None) is None:
             on = self.store.state.presentation == "on"
             self._panel = pn.Column(
-                self.guide, self.pin, self.verdict.summary,
+                self.guide, self.pin, self.verdict.summary, self.machine_bar,
                 pn.Row(*self.columns.values(), sizing_mode="stretch_width",
                        stylesheets=[FLOW_CSS]),
                 self.verdict, sizing_mode="stretch_width",

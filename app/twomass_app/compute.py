@@ -14,7 +14,7 @@ import twomass as tm
 
 OBSERVERS = ("fast", "slow")
 N_FREQ = 400
-TIME_COLUMNS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "d_hat")
+TIME_COLUMNS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "d_hat", "theta")
 
 
 @dataclass
@@ -37,6 +37,7 @@ class Results:
     open_loop: dict = field(default_factory=dict)  # observer -> open_loop_data(): Bode, Nyquist
     shortfall: str = ""                            # why the torque limit cannot hold the load
     facts: dict = field(default_factory=dict)      # observer -> design numbers of the captions
+    machine: dict = field(default_factory=dict)    # observer -> machine_data(): the schematic's numbers
 
 
 def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
@@ -265,10 +266,47 @@ def compute_scenarios(scen: dict) -> Results:
         res.facts[o] = ({"K": design.K, "H": design.H} if o == "fast" else
                         {"r": design.r, "gamma": tuple(design.gamma)})
         res.reasons[o] = reason(o, design, base.inertia_ratio)
+        res.machine[o] = machine_data(s, design, real, sim.theta)
         res.reasons[o + "_load"] = reason(o, design, base.inertia_ratio, load=True)
     res.comparison = tm.compare_observers(res.metrics["fast"], res.metrics["slow"],
                                           max_re["fast"], max_re["slow"])
     return res
+
+
+def twist_scale(max_twist: float) -> float:
+    """How much the schematic enlarges the shaft twist: the largest of 1, 2, 5, 10, 20, ...
+    that draws ``max_twist`` (rad) at no more than 60° (1 when the twist is that large)."""
+    if not (max_twist > 0 and math.isfinite(max_twist)):
+        return 1.0
+    room = (math.pi / 3) / max_twist
+    if room <= 1.0:
+        return 1.0
+    decade = 10.0 ** math.floor(math.log10(room))
+    return max(m * decade for m in (1.0, 2.0, 5.0) if m * decade <= room * (1 + 1e-12))
+
+
+def machine_data(scenario: tm.Scenario, design, real: tm.TwoMassPlant, theta) -> dict:
+    """The numbers of the machine schematic (:mod:`twomass_app.machine`): the real plant, the
+    observer as it runs (T_M = a u + b d̂, d̂ = ω_o/(s + ω_o) (T_M − J_n s ω_M): Figs. 6, 11),
+    the nonlinearities and the twist's drawing scale.
+
+    Returns
+    -------
+    dict of str -> float
+        ``J_M, J_L, K_s`` (real plant), ``a, b, J_n, omega_o`` (observer), ``backlash``,
+        ``torque_limit`` (-1: none), ``ref_step`` and ``twist_scale`` (:func:`twist_scale`
+        of the largest finite |θ|).
+    """
+    obs = tm.loops.design_observer(design, scenario.fast_cutoff_ratio)
+    th = np.abs(np.asarray(theta, dtype=float))
+    th = th[np.isfinite(th)]
+    limit = scenario.torque_limit
+    out = {"J_M": real.J_M, "J_L": real.J_L, "K_s": real.K_s, "a": obs.input_gain,
+           "b": obs.feedback_gain, "J_n": obs.J_n, "omega_o": obs.omega_o,
+           "backlash": scenario.backlash, "torque_limit": limit if math.isfinite(limit) else -1.0,
+           "ref_step": scenario.ref_step,
+           "twist_scale": twist_scale(float(th.max()) if th.size else 0.0)}
+    return {k: float(v) for k, v in out.items()}
 
 
 def annotate(sim) -> dict:

@@ -38,7 +38,8 @@ __all__ = ["FILENAMES", "MAX_JSON_BYTES", "TIME_UNITS", "export_buttons", "gains
 MAX_JSON_BYTES = 64 * 1024
 #: Unit of every time-response column (consistent units: SI if the plant is in SI).
 TIME_UNITS = {"t": "s", "omega_ref": "rad/s", "omega_M": "rad/s", "omega_L": "rad/s",
-              "T_M": "N m", "T_s": "N m", "d_hat": "N m", "pi_omega_L": "rad/s", "pi_T_M": "N m"}
+              "T_M": "N m", "T_s": "N m", "d_hat": "N m", "theta": "rad", "pi_omega_L": "rad/s",
+              "pi_T_M": "N m"}
 #: The PI baseline's columns (the same simulation for both observers: written once).
 PI_COLUMNS = ("pi_omega_L", "pi_T_M")
 FILENAMES = {"time": "twomass_time.csv", "params": "twomass_params.json",
@@ -70,7 +71,7 @@ def time_csv(results: Results, observers=OBSERVERS, *, query: str | None = None)
         Comment lines starting with ``#`` (units, parameters), then one header row and one
         row per sample: ``t`` (shared; per-observer ``<obs>_t`` columns only if the grids
         differ), ``<obs>_omega_ref, <obs>_omega_M, <obs>_omega_L, <obs>_T_M, <obs>_T_s,
-        <obs>_d_hat`` (every other column of ``results.time[obs]``, in its order) per
+        <obs>_d_hat, <obs>_theta`` (every other column of ``results.time[obs]``, in its order) per
         observer and ``pi_omega_L, pi_T_M`` (plain PI baseline, the same for both) once.
         Values are written with ``repr``, so they parse back to the same float64: e.g.
         ``pandas.read_csv(f, comment="#")`` or ``numpy.genfromtxt([l for l in

@@ -43,6 +43,9 @@ SPEED_LINES = (("omega_ref", "ω_ref", "ref", "dotted", 2), ("omega_M", "ω_M", 
 TORQUE_LINES = (("T_M", "T_M", "M", "solid", 2), ("T_s", "T_s", "Ts", "dashed", 2),
                 ("d_hat", "d̂", "dhat", "dotted", 2), ("pi_T_M", "PI: T_M", "pi", "dashdot", 1.5))
 
+#: The time columns the speed and torque plots draw (``t`` and the lines'): what the page gets.
+PLOTTED = ("t",) + tuple(c for c, *_ in SPEED_LINES + TORQUE_LINES)
+
 
 def _line(f, src, x, y, label, color, dash="solid", width=2, view=None):
     """A line renderer; BokehJS derives its non-selected look (two models fewer than f.line).
@@ -428,8 +431,9 @@ class ObserverFigures:
         o = self.observer
         self._res = res
         if "time" in groups:
-            rows = shown_rows(res.time[o])
-            _assign(self.time, {k: np.asarray(v)[rows] for k, v in res.time[o].items()})
+            cols = {k: v for k, v in res.time[o].items() if k in PLOTTED}
+            rows = shown_rows(cols)
+            _assign(self.time, {k: np.asarray(v)[rows] for k, v in cols.items()})
         if "freq" in groups:
             _assign(self.freq, res.freq[o])
         if "poles" in groups:

@@ -38,6 +38,10 @@ WRAP_CSS = f"""{_NARROW} {{
 }}"""
 #: The page's header: its items wrap onto a second line on any screen too narrow for them.
 HEADER_CSS = ":host { flex-wrap: wrap !important; row-gap: 4px; }"
+#: A bar that stays at the top of the window while the page scrolls under it (the machine's
+#: player: its cursor is on the plots below).
+STICKY_CSS = (f"@media (min-width: {NARROW_PX + 1}px) {{ :host {{ position: sticky; top: 0; "
+              "z-index: 10; background: #fff; } }")
 #: A fixed-width column as wide as the screen on a narrow screen.
 FILL_CSS = f"""{_NARROW} {{
   :host {{ width: 100% !important; max-width: 100% !important; }}

@@ -26,12 +26,15 @@ ANNOTATIONS = ("on", "off")
 #: Presentation mode (a projector): larger fonts, tables folded, both observers' time
 #: responses on the first screen.
 PRESENTATION = ("off", "on")
+#: The animated machine above the time responses (:mod:`.machine`): hidden or shown.
+MACHINE = ("off", "on")
 _DEFAULT = tm.Scenario()
 #: Query keys, in URL order: the Scenario fields (minus observer), then what only the page
 #: shows (:data:`PAGE_KEYS`: the view, the annotations, the paper's figure followed, the
-#: presentation mode, the pinned run "A" as a query of its own: :func:`parse_pin`).
+#: presentation mode, the pinned run "A" as a query of its own: :func:`parse_pin`, the
+#: animated machine).
 FIELDS = tuple(f.name for f in dataclasses.fields(tm.Scenario) if f.name != "observer")
-PAGE_KEYS = ("view", "annotations", "figure", "presentation", "pin")
+PAGE_KEYS = ("view", "annotations", "figure", "presentation", "pin", "machine")
 QUERY_KEYS = FIELDS + PAGE_KEYS
 MAX_NOTICE_VALUE = 40
 #: Longest number text a link may hold (a float needs at most ~25 characters).
@@ -49,7 +52,7 @@ _NUMBER = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)(e[+-]?\d+)?|inf|infinity|nan)",
 MAX_RUN_STEPS = 100_000
 #: The text fields and their choices (the view and the Scenario's).
 _CHOICES = {"view": VIEWS, "annotations": ANNOTATIONS, "figure": FIGURE_KEYS,
-            "presentation": PRESENTATION,
+            "presentation": PRESENTATION, "machine": MACHINE,
             **tm.scenario.CHOICES}
 NONE = object()   # a parsed "no value" (slow_r = p, fast_H from the indices)
 
@@ -133,6 +136,8 @@ class DashboardState(param.Parameterized):
     pin = param.String(default="", label="Pinned run",
                        doc="The pinned run A: the fields that differ from the defaults, as a "
                            "query ('' for none)")
+    machine = param.Selector(default="off", objects=list(MACHINE), label="Machine",
+                             doc="The animated machine and block diagram above the time plots")
 
     def scenario(self, observer: str = "fast") -> tm.Scenario:
         """The twomass.Scenario of this state for one observer (may raise ValueError)."""
