@@ -99,6 +99,20 @@ def serve_panel(target: str, path: str, prefix: str = "twomass_app_", args=()):
         _stop(proc)
 
 
+#: Fixtures that open a served app or a browser: a test using one is a browser test.
+BROWSER_FIXTURES = {"app_server", "browser", "page"}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark every test that uses a :data:`BROWSER_FIXTURES` fixture ``browser`` (before ``-m``
+    selects): the quick loop (``-m "not browser ..."``) never starts a server or a browser,
+    whether or not a test file remembered the mark."""
+    for item in items:
+        if BROWSER_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.browser)
+
+
 @pytest.fixture(scope="session")
 def app_server():
     """``panel serve app/`` on a free loopback port; yields (base_url, log_path)."""

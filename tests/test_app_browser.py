@@ -143,6 +143,8 @@ def test_page_loads_clean_local_only_and_url_has_full_state(app_page, query_keys
             assert d[k] == "off"
         elif k == "pin":
             assert d[k] == ""
+        elif k == "machine":
+            assert d[k] == "off"
         elif k == "torque_limit":
             assert float(d[k]) == default.torque_limit
         elif k == "slow_r":

@@ -145,6 +145,7 @@ def url_state(search: str) -> tuple[tm.Scenario, str]:
     q.pop("figure", None)
     q.pop("presentation", None)
     q.pop("pin", None)
+    q.pop("machine", None)
     kw = {}
     for k, v in q.items():
         if k in ("reference_path",):

@@ -57,9 +57,11 @@ def _assert_valid(state):
 # =====================================================================================
 def test_state_has_one_parameter_per_scenario_field_plus_the_page_keys(state_mod):
     params = [p for p in state_mod.DashboardState.param if p != "name"]
-    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation", "pin"))
+    assert sorted(params) == sorted(SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation", "pin",
+                                                    "machine"))
     assert state_mod.FIELDS == SCENARIO_FIELDS
-    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation", "pin")
+    assert state_mod.QUERY_KEYS == SCENARIO_FIELDS + ("view", "annotations", "figure", "presentation", "pin",
+                                                   "machine")
 
 
 def test_state_defaults_are_scenario_defaults(state_mod):
@@ -112,6 +114,7 @@ def _value_strategies():
     strat["view"] = st.sampled_from(["both", "fast", "slow"])
     strat["annotations"] = st.sampled_from(["on", "off"])
     strat["presentation"] = st.sampled_from(["off", "on"])
+    strat["machine"] = st.sampled_from(["off", "on"])
     strat["pin"] = st.sampled_from(["", "inertia_ratio=0.2", "inertia_ratio=1.0&err_JL=0.3"])
     strat["figure"] = st.sampled_from(["none", "14a", "14b", "14c", "14d", "15a", "15b", "15c",
                                        "15d"])
@@ -125,7 +128,7 @@ def test_to_query_default_holds_every_key_in_order(state_mod):
     d = dict(pairs)
     assert d["torque_limit"] == "1.2" and d["slow_r"] == "p" and d["anti_windup"] == "false"
     assert d["view"] == "both" and d["annotations"] == "on" and d["figure"] == "none"
-    assert d["presentation"] == "off" and d["pin"] == ""
+    assert d["presentation"] == "off" and d["pin"] == "" and d["machine"] == "off"
 
 
 def test_special_values_in_query(state_mod):

@@ -20,7 +20,7 @@ sim = importlib.import_module("twomass.simulate")   # `twomass.simulate` is the 
 robustness = importlib.import_module("twomass.robustness")
 validate = importlib.import_module("twomass._validate")
 
-CHANNELS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "T_L", "d_hat")
+CHANNELS = ("t", "omega_ref", "omega_M", "omega_L", "T_M", "T_s", "T_L", "d_hat", "theta")
 
 # 200 001 samples would be 1.6 MB per channel, the fine record 8 x 3.2 MB
 FINE = Scenario(K_s=3.2e5, t_end=50.0)

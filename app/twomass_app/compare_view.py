@@ -221,7 +221,7 @@ class CompareView(pn.viewable.Viewer):
         self.guide = GuideView(store)
         self.pin = PinView(store, {o: c.figs for o, c in self.columns.items()})
         self.player = None              # the machines' player (.machine.Player), once shown
-        self.machine_switch = plain(store, "machine", options=MACHINE_OPTIONS)
+        self.machine_switch = touch(plain(store, "machine", options=MACHINE_OPTIONS))
         self.machine_bar = pn.Row(self.machine_switch, sizing_mode="stretch_width",
                                   stylesheets=[WRAP_CSS, STICKY_CSS], name="machine_bar")
         for column in self.columns.values():
@@ -258,9 +258,11 @@ class CompareView(pn.viewable.Viewer):
             if on and self.player is None:
                 machines = {o: Machine(o) for o in self.columns}
                 self.player = Player(machines, self.figs, self.store.jobs.doc)
-                self.machine_bar.objects = [self.machine_switch,
-                                            *[pn.pane.Bokeh(w, margin=0, sizing_mode=w.sizing_mode)
-                                              for w in self.player.widgets]]
+                # (a Bokeh pane hidden once stays hidden in Panel 1.9: the row is hidden)
+                self.player_row = pn.Row(*[pn.pane.Bokeh(w, margin=0, sizing_mode=w.sizing_mode)
+                                           for w in self.player.widgets],
+                                         sizing_mode="stretch_width", stylesheets=[WRAP_CSS])
+                self.machine_bar.objects = [self.machine_switch, self.player_row]
                 for o, column in self.columns.items():
                     column.machine = machines[o]
                     column.arrange_time()
@@ -279,9 +281,7 @@ class CompareView(pn.viewable.Viewer):
         is on them)."""
         if self.player is not None:
             tab = next(iter(self.columns.values())).tabs.active
-            shown = self.store.state.machine == "on" and tab == 0
-            for pane in self.machine_bar.objects[1:]:
-                pane.visible = shown
+            self.player_row.visible = self.store.state.machine == "on" and tab == 0
 
     def _on_tab(self, event) -> None:
         """Both columns show the same tab; its data is sent now if it changed while hidden.

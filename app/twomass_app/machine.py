@@ -51,6 +51,8 @@ READOUT = (("t", "t", "s"), ("omega_M", "ω_M", "rad/s"), ("omega_L", "ω_L", "r
 #: The drawing's frame (SVG user units) and where the wheels turn.
 VIEW_W, VIEW_H = 600, 345
 MOTOR_X, LOAD_X, AXIS_Y = 80, 520, 80
+#: The drawing's height on screen at most (px): on a wide screen it is centred, not enlarged.
+MAX_PX = 360
 #: Radius (user units) of the wheel of the larger inertia; the other's has the area ratio.
 R_MAX = 62
 #: Cursor colour (near-black: 15:1 on white) and dash.
@@ -145,7 +147,8 @@ def machine_svg(observer: str) -> str:
 
     return f"""<svg data-machine="{o}" viewBox="0 0 {VIEW_W} {VIEW_H}" width="100%"
  role="img" aria-label="Animated machine and block diagram of the {name}"
- style="display:block;max-width:100%;font-family:sans-serif;font-size:15px;fill:#1a1a1a">
+ style="display:block;max-width:100%;max-height:{MAX_PX}px;font-family:sans-serif;font-size:15px;
+ fill:#1a1a1a">
 <title>Motor, shaft and load of the {name}, and its block diagram</title>
 <defs><marker id="tm-arrow-{o}" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="7"
  markerHeight="7" orient="auto-start-reverse"><path d="M0,0 L10,5 L0,10 z" fill="#1a1a1a"/>
@@ -400,9 +403,9 @@ class Player:
                            stylesheets=[TOUCH_CSS, FOCUS_CSS])
         self.spans = []
         for o, figs in figures.items():
-            for fig in (figs.speed, figs.torque):
+            for kind, fig in (("speed", figs.speed), ("torque", figs.torque)):
                 span = Span(location=0.0, dimension="height", syncable=False,
-                            name=f"time_cursor_{o}", **CURSOR)
+                            name=f"time_cursor_{o}_{kind}", **CURSOR)
                 fig.add_layout(span)
                 self.spans.append(span)
         keys = list(machines)
@@ -419,7 +422,8 @@ class Player:
         tap = js("tap")
         for figs in figures.values():
             for fig in (figs.speed, figs.torque):
-                fig.js_on_event("tap", tap)
+                for event in ("tap", "doubletap"):    # (a quick second tap is a double)
+                    fig.js_on_event(event, tap)
         self.widgets = [self.button, self.slider, self.rate]
         self.doc = doc
         self.asks = 0                   # times the page was asked to draw the machines
