@@ -921,6 +921,9 @@ def control_labels() -> dict[str, str]:
                 out[" / ".join(w.labels)] = label
             else:
                 out[w.label] = label
+    # the machine's switch sits above the observers (compare_view), not in the controls
+    from twomass_app.compare_view import MACHINE_OPTIONS
+    out[" / ".join(MACHINE_OPTIONS)] = store.state.param["machine"].label
     return out
 
 

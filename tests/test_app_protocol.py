@@ -87,6 +87,13 @@ def _resent(messages, model_id, attr):
     return value
 
 
+def _changed(messages, model_id) -> bool:
+    """Whether the server changed a model (a property or, for a source, its columns)."""
+    return any(ev.get("model", {}).get("id") == model_id
+               for msgtype, content in messages if msgtype == "PATCH-DOC"
+               for ev in content.get("events", []))
+
+
 def _run(coro):
     """Run a coroutine on a loop of its own thread (Playwright may hold this thread's loop)."""
     return run_in_thread(coro)
@@ -207,3 +214,52 @@ def test_a_choice_and_a_click_in_one_burst_leave_no_traceback(app_server):
         f.seek(start)
         log = f.read()
     assert "Traceback" not in log and "_pending_writes" not in log, log[-3000:]
+
+
+def test_the_machines_player_takes_any_value_and_the_server_ignores_it(app_server):
+    """The player's models (the time slider, the speed, play / pause) are not synchronised by the
+    page and nothing on the server reads them (``twomass_app.machine``): whatever a client sends
+    for them changes no field, raises no notice and no traceback, and the page still answers a
+    real change."""
+    base, log_path = app_server
+    start = Path(log_path).stat().st_size
+
+    async def go():
+        c = Client(f"{base}/app?machine=on")
+        await c.open()
+        try:
+            slider = c.model("Slider", "time cursor")
+            rate = c.model("Select", "speed")
+            button = _find(c.doc, lambda m: str(m.get("name")).endswith("Button") and
+                           m.get("attributes", {}).get("label", "").endswith("Play"), [])[0]
+            replies = []
+            for model, attr, value in ((slider, "value", NAN), (slider, "value", 1e308),
+                                       (slider, "end", -5.0), (slider, "tags", ["x" * 1000]),
+                                       (rate, "value", "abc"), (rate, "options", [])):
+                replies += await c.send(model, attr, value)
+            await c._send("PATCH-DOC", {"events": [{
+                "kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": {
+                    "type": "event", "name": "button_click", "values": {
+                        "type": "map", "entries": [["model", {"id": button["id"]}]]}}}]})
+            err = c.model("Slider", "Load inertia error")
+            frames = _find(c.doc, lambda m: m.get("attributes", {}).get("name")
+                           == "machine_frames_fast", [])[0]
+            after = await c.send(err, "value", 0.3)
+            deadline = asyncio.get_running_loop().time() + 30
+            while not _changed(after, frames["id"]):             # the computation's patch
+                left = deadline - asyncio.get_running_loop().time()
+                if left <= 0:
+                    break
+                msgtype, content = await c._next(left)
+                after.append((msgtype, json.loads(content) if content.startswith("{") else {}))
+            return replies, after, frames
+        finally:
+            await c.close()
+
+    replies, after, frames = _run(go())
+    assert _notices(replies) == "" and not [m for m in replies if m[0] == "ERROR"], replies
+    assert not [m for m in replies if m[0] == "PATCH-DOC"], replies     # nothing was recomputed
+    # the real change is computed and the machine gets its frames
+    assert _changed(after, frames["id"])
+    log = Path(log_path).read_text(errors="replace")[start:]
+    assert "Traceback" not in log, log

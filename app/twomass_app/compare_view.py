@@ -1,6 +1,7 @@
 """The Compare tab: per observer a gains table and five tabs of figures, side by side, and
 which observer does better (a line above them, a table with the reasons below); above them the
-paper's figures to follow (:mod:`.guide`) and the A/B pin (:mod:`.pin`).
+paper's figures to follow (:mod:`.guide`), the A/B pin (:mod:`.pin`) and the switch and player
+of the animated machine (:mod:`.machine`, drawn above each observer's time responses).
 
 Each view takes the store and follows it (Panel's store-and-views pattern): a new result
 (``Store.results``) is assigned to the sources in place, inside ``pn.io.hold()``, so the page

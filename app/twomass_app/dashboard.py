@@ -14,7 +14,8 @@ controls           :class:`.controls.ControlsView` (``Widget.from_param`` + comp
 notice             :class:`.views.NoticeView`
 header             :class:`.views.PresetView`, :class:`.views.HistoryView`,
                    :class:`.views.PageLink`, :class:`.views.BusyView`
-Compare            :class:`.compare_view.CompareView` (two :class:`~.compare_view.ObserverColumn`)
+Compare            :class:`.compare_view.CompareView` (two :class:`~.compare_view.ObserverColumn`;
+                   the animated machine: :mod:`.machine`)
 Robustness map     :class:`.robustness_view.RobustnessView`
 Variants           :class:`.views.VariantsView`
 Theory             :func:`.theory.theory_panel`

@@ -90,4 +90,7 @@ CONTROLS = {
                       "integrator only (no PI zero, less overshoot; same poles).",
     "annotations": "Mark the metrics on the speed plots: the overshoot's peak, the ±2 % band, "
                    "the settling and recovery times, the load dip.",
+    "machine": "Motor, shaft and load as wheels and a spring, with the observer's block "
+               "diagram, animated from the simulated speeds ω_M, ω_L (rad/s) and the twist θ "
+               "(rad) (Figs. 3, 6, 11); a time cursor shared with the speed and torque plots.",
 }
