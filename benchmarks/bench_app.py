@@ -140,6 +140,8 @@ def browser_latency(page, url, sources, changes, tab_sources=None):
 #: checkout (``--baseline-app``) may hold its tables in DataTable sources named gains_<obs>.
 APP_SOURCES = ["time_fast", "time_slow", "table:gains-fast", "table:gains-slow"]
 OLD_SOURCES = ["time_fast", "time_slow", "gains_fast", "gains_slow"]
+#: With the machine shown (``--machine``): its frames too.
+MACHINE_SOURCES = ["machine_frames_fast", "machine_frames_slow"]
 
 
 def _sources(page, url):
@@ -264,7 +266,10 @@ def compare(app: Path, baseline: Path, rounds: int, changes: int) -> None:
                                         "trivial_app"), ("baseline", baseline, "app"),
                                        ("app", app, "app")):
                 page = browser.new_page(viewport={"width": 1500, "height": 1200})
-                with serve(target, path) as url:
+                # the baseline's own packages (not this checkout's editable install)
+                env = ({"PYTHONPATH": os.pathsep.join([str(baseline), str(baseline.parent)])}
+                       if name == "baseline" else None)
+                with serve(target, path, env) as url:
                     if name == "trivial":
                         t, _ = browser_latency(page, url + "?debounce=0", ["trivial"], changes)
                     else:
@@ -290,6 +295,9 @@ def main():
                     help="the app/ folder of another checkout (e.g. a git worktree of an older "
                          "commit): alternate rounds of it and this app")
     ap.add_argument("--rounds", type=int, default=6, help="rounds with --baseline-app")
+    ap.add_argument("--machine", action="store_true",
+                    help="also time the key press with the animated machine shown (?machine=on: "
+                         "its frames are sent with every result)")
     ap.add_argument("--tab-floor", action="store_true",
                     help="also open a tab of 1, 3 and 6 bare figures (tab_floor_app.py): what a "
                          "first opening costs in BokehJS here, whatever the app does")
@@ -314,6 +322,8 @@ def main():
                                            tab_sources=["freq_fast", "freq_slow"])
             load_app = page_load(browser, url, APP_SOURCES, args.loads)
             tabs = tab_openings(browser, url)
+            t_machine = (browser_latency(page, url + "?machine=on", APP_SOURCES + MACHINE_SOURCES,
+                                         args.changes)[0] if args.machine else None)
         floor = tab_floor(browser) if args.tab_floor else {}
         browser.close()
     ms = lambda t: f"{t * 1e3:5.0f} ms"  # noqa: E731
@@ -322,7 +332,9 @@ def main():
           f"  trivial app, no server debounce     {ms(t_triv0)}\n"
           f"  twomass dashboard                   {ms(t_app)}   ratio {t_app / t_triv:.2f}x "
           f"(target <= 1.25x; {t_app / t_triv0:.2f}x the no-debounce trivial app)\n"
-          f"  then opening the frequency tab      {ms(t_tab)} (its data is sent on opening)")
+          f"  then opening the frequency tab      {ms(t_tab)} (its data is sent on opening)"
+          + (f"\n  dashboard with the machine shown    {ms(t_machine)}   ratio "
+             f"{t_machine / t_triv:.2f}x" if t_machine is not None else ""))
     print(f"2. page load -> every plot painted with its data, median of {args.loads}:\n"
           f"  first visit: trivial {ms(load_triv[0])}, dashboard {ms(load_app[0])}   ratio "
           f"{load_app[0] / load_triv[0]:.2f}x (target <= 1.5x)\n"
