@@ -269,6 +269,12 @@ def machine_mismatches(shown: dict, search: str) -> list[str]:
     return bad
 
 
+#: The text of the element that has the keyboard focus, through the shadow roots.
+_FOCUSED = """() => { let a = document.activeElement;
+  while (a && a.shadowRoot && a.shadowRoot.activeElement) a = a.shadowRoot.activeElement;
+  return a ? a.textContent.trim() : null; }"""
+
+
 def _shown(page):
     return page.evaluate(_SHOWN)
 
@@ -320,9 +326,11 @@ def test_the_machine_follows_the_cursor_the_plots_and_the_parameters(page):
     before, t2 = len(sent), _shown(page)["slider"]["value"]
     page.get_by_role("button", name="▶ Play").click()
     assert wait_until(lambda: _shown(page)["slider"]["value"] > t2 + 0.5, TIMEOUT_S)
-    page.get_by_role("button", name="❚❚ Pause").click()
-    page.get_by_role("button", name="▶ Play").wait_for()
+    page.keyboard.press("Space")          # the button keeps the focus through its new label
+    assert wait_until(lambda: page.get_by_role("button", name="▶ Play").count() == 1, TIMEOUT_S)
     t3 = _shown(page)["slider"]["value"]
+    assert t3 < 49                        # paused by the key, not stopped at the end (t = 50)
+    assert page.evaluate(_FOCUSED) == "▶ Play"
     _frames(page)
     assert _shown(page)["slider"]["value"] == t3
     assert sent[before:] == []

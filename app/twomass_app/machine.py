@@ -247,6 +247,15 @@ function fmt(v, unit) {
   if (!Number.isFinite(v)) return 'diverged';
   return (Math.abs(v) < 5e-5 ? 0 : v).toPrecision(4).replace('-', '\u2212');
 }
+function label(text) {              // the button's label; a focused button stays focused
+  const host = find('.tm-play');      // (Bokeh renders the button anew on a new label)
+  const focused = host && host.shadowRoot && host.shadowRoot.activeElement;
+  button.label = text;
+  if (focused) requestAnimationFrame(() => {
+    const b = host.shadowRoot.querySelector('button');
+    if (b) b.focus();
+  });
+}
 function deg(rad) { return -rad * 180 / Math.PI; }      // SVG turns clockwise: y points down
 function draw(k) {
   const svg = find('svg[data-machine=' + keys[k] + ']');
@@ -308,13 +317,13 @@ function tick(now) {
   const dt = st.last == null ? 0 : (now - st.last) / 1000;
   st.last = now;
   let x = slider.value + dt * parseFloat(rate.value);
-  if (x >= slider.end) { x = slider.end; st.playing = false; button.label = '\u25B6 Play'; }
+  if (x >= slider.end) { x = slider.end; st.playing = false; label('\u25B6 Play'); }
   slider.value = x;
   if (st.playing) requestAnimationFrame(tick);
 }
 if (mode === 'play') {
   st.playing = !st.playing;
-  button.label = st.playing ? '\u275A\u275A Pause' : '\u25B6 Play';
+  label(st.playing ? '\u275A\u275A Pause' : '\u25B6 Play');
   if (st.playing) {
     if (slider.value >= slider.end) slider.value = slider.start;
     st.last = null;
@@ -393,7 +402,8 @@ class Player:
     def __init__(self, machines: dict, figures: dict, doc=None):
         self.machines = machines
         self.button = Button(label="\u25B6 Play", width=110, syncable=False,
-                             name="machine_play", stylesheets=[TOUCH_CSS, FOCUS_CSS])
+                             name="machine_play", css_classes=["tm-play"],
+                             stylesheets=[TOUCH_CSS, FOCUS_CSS])
         self.slider = Slider(start=0.0, end=1.0, value=0.0, step=0.01, title="time cursor t (s)",
                              format="0[.]00", syncable=False, name="machine_time",
                              sizing_mode="stretch_width", min_width=100,
