@@ -110,6 +110,13 @@ def test_schematic_numbers_are_the_papers_quantities():
     stiff = compute(DashboardState(K_s=1000.0)).machine["fast"]
     assert stiff["twist_scale"] == 50.0 and stiff["K_s"] == pytest.approx(900.0)
     assert compute(DashboardState(torque_limit=math.inf)).machine["slow"]["torque_limit"] == -1
+    assert f["diverged_at"] == -1.0
+    # a sampled fast loop at T = 0.05 s without a torque limit diverges (shared README: fast
+    # observer stable up to T = 0.03 s at R0 = 1); the drawing says when
+    unstable = tm.Scenario(sample_time=0.05, torque_limit=math.inf)
+    when = compute(DashboardState(sample_time=0.05, torque_limit=math.inf)).machine["fast"][
+        "diverged_at"]
+    assert 0 < when < unstable.t_end and when == tm.simulate(unstable).diverged_at
 
 
 # -- the player's wiring -------------------------------------------------------------------
@@ -202,7 +209,7 @@ def _run(scen: tm.Scenario):
     """A fresh simulation of ``scen`` and its angles (scipy's trapezoid: not the app's)."""
     sim = tm.simulate(scen)
     phi = cumulative_trapezoid(sim.omega_M, sim.t, initial=0.0)
-    room = (math.pi / 3) / np.max(np.abs(sim.theta))
+    room = (math.pi / 3) / np.nanmax(np.abs(sim.theta))        # (NaN once diverged)
     scale = 1.0 if room <= 1 else max(m * 10.0 ** e for e in range(-3, 8) for m in (1, 2, 5)
                                       if m * 10.0 ** e <= room)
     return sim, phi, scale
@@ -245,12 +252,19 @@ def machine_mismatches(shown: dict, search: str) -> list[str]:
         for c, v in want.items():
             got = m["q"].get(c, "")
             try:
-                ok = abs(_shown_number(got) - v) <= 5e-4 * abs(v) + 6e-5
+                ok = (got == "\u2014" if not math.isfinite(v) else
+                      abs(_shown_number(got) - v) <= 5e-4 * abs(v) + 6e-5)
             except ValueError:
                 ok = False
             if not ok:
                 bad.append(f"{o}: {c} shown {got!r}, simulated {v:.6g} at t = {x}")
         p, th = at(phi), want["theta"]
+        if not (math.isfinite(p) and math.isfinite(th)):        # diverged: said, not drawn
+            if not m["q"].get("state", "").startswith(
+                    f"the run diverged at t = {sim.diverged_at:.2f} s"):
+                bad.append(f"{o}: state {m['q'].get('state')!r} at t = {x}, diverged at "
+                           f"{sim.diverged_at}")
+            continue
         for name, angle in (("motor", p), ("ghost", p), ("load", p - scale * th)):
             got = _rotation(m[name])
             if abs(got - (-math.degrees(angle))) > 0.05:
@@ -347,6 +361,15 @@ def test_the_machine_follows_the_cursor_the_plots_and_the_parameters(page):
     page.get_by_role("button", name="show the machine (animated)").click()
     assert wait_until(lambda: (_shown(page)["fast"] or {"box": [0] * 4})["box"][3] > 0, TIMEOUT_S)
     _settled(page, "the machine hidden and shown again")
+    # a run that diverges: up to the divergence drawn, after it said
+    _open(page, "?machine=on&sample_time=0.05&torque_limit=off")
+    handle.focus()
+    handle.press("End")
+    assert wait_until(lambda: _shown(page)["slider"]["value"] == 50.0, TIMEOUT_S)
+    _settled(page, "End on a diverged run")
+    assert _shown(page)["fast"]["q"]["omega_L"] == "\u2014"
+    handle.press("Home")
+    _settled(page, "Home on a diverged run")
     assert page.errors == []
 
 

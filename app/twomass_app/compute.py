@@ -266,7 +266,7 @@ def compute_scenarios(scen: dict) -> Results:
         res.facts[o] = ({"K": design.K, "H": design.H} if o == "fast" else
                         {"r": design.r, "gamma": tuple(design.gamma)})
         res.reasons[o] = reason(o, design, base.inertia_ratio)
-        res.machine[o] = machine_data(s, design, real, sim.theta)
+        res.machine[o] = machine_data(s, design, real, sim)
         res.reasons[o + "_load"] = reason(o, design, base.inertia_ratio, load=True)
     res.comparison = tm.compare_observers(res.metrics["fast"], res.metrics["slow"],
                                           max_re["fast"], max_re["slow"])
@@ -285,7 +285,7 @@ def twist_scale(max_twist: float) -> float:
     return max(m * decade for m in (1.0, 2.0, 5.0) if m * decade <= room * (1 + 1e-12))
 
 
-def machine_data(scenario: tm.Scenario, design, real: tm.TwoMassPlant, theta) -> dict:
+def machine_data(scenario: tm.Scenario, design, real: tm.TwoMassPlant, sim) -> dict:
     """The numbers of the machine schematic (:mod:`twomass_app.machine`): the real plant, the
     observer as it runs (T_M = a u + b d̂, d̂ = ω_o/(s + ω_o) (T_M − J_n s ω_M): Figs. 6, 11),
     the nonlinearities and the twist's drawing scale.
@@ -294,18 +294,20 @@ def machine_data(scenario: tm.Scenario, design, real: tm.TwoMassPlant, theta) ->
     -------
     dict of str -> float
         ``J_M, J_L, K_s`` (real plant), ``a, b, J_n, omega_o`` (observer), ``backlash``,
-        ``torque_limit`` (-1: none), ``ref_step`` and ``twist_scale`` (:func:`twist_scale`
-        of the largest finite |θ|).
+        ``torque_limit`` (-1: none), ``ref_step``, ``twist_scale`` (:func:`twist_scale`
+        of the largest finite |θ| of ``sim``, a ``twomass.SimResult``) and ``diverged_at``
+        (s; -1: the run did not diverge).
     """
     obs = tm.loops.design_observer(design, scenario.fast_cutoff_ratio)
-    th = np.abs(np.asarray(theta, dtype=float))
+    th = np.abs(np.asarray(sim.theta, dtype=float))
     th = th[np.isfinite(th)]
     limit = scenario.torque_limit
     out = {"J_M": real.J_M, "J_L": real.J_L, "K_s": real.K_s, "a": obs.input_gain,
            "b": obs.feedback_gain, "J_n": obs.J_n, "omega_o": obs.omega_o,
            "backlash": scenario.backlash, "torque_limit": limit if math.isfinite(limit) else -1.0,
            "ref_step": scenario.ref_step,
-           "twist_scale": twist_scale(float(th.max()) if th.size else 0.0)}
+           "twist_scale": twist_scale(float(th.max()) if th.size else 0.0),
+           "diverged_at": sim.diverged_at if math.isfinite(sim.diverged_at) else -1.0}
     return {k: float(v) for k, v in out.items()}
 
 

@@ -41,7 +41,7 @@ from .layout import FOCUS_CSS, NARROW_PX, TOUCH_CSS
 FRAME_COLUMNS = ("t", "phi_M", "theta", "omega_M", "omega_L", "T_M", "T_s", "d_hat")
 #: The columns of a machine's numbers (``compute.machine_data``).
 INFO_COLUMNS = ("J_M", "J_L", "K_s", "a", "b", "J_n", "omega_o", "backlash", "torque_limit",
-                "ref_step", "twist_scale")
+                "ref_step", "twist_scale", "diverged_at")
 #: Playback speeds: simulated seconds per second of the animation.
 RATES = ("0.1", "0.25", "0.5", "1", "2", "5", "10")
 #: The readout's quantities: (frame column, label, unit), in order.
@@ -243,8 +243,8 @@ function at(d, x) {                 // index and fraction of x in the uniform-or
   while (hi - lo > 1) { const mid = (lo + hi) >> 1; if (t[mid] <= x) lo = mid; else hi = mid; }
   return [lo, (x - t[lo]) / (t[lo + 1] - t[lo])];
 }
-function fmt(v, unit) {
-  if (!Number.isFinite(v)) return 'diverged';
+function fmt(v) {
+  if (!Number.isFinite(v)) return '\u2014';
   return (Math.abs(v) < 5e-5 ? 0 : v).toPrecision(4).replace('-', '\u2212');
 }
 function label(text) {              // the button's label; a focused button stays focused
@@ -300,8 +300,11 @@ function draw(k) {
     for (const el of box.querySelectorAll('[data-q]')) {
       const q = el.getAttribute('data-q');
       if (q === 'state') {
-        el.textContent = !ok ? 'diverged' : [gap ? 'shaft in the backlash gap' : '',
-                                             sat ? 'torque at its limit' : ''].filter(Boolean).join('; ');
+        const when = g('diverged_at');
+        el.textContent = !ok ? 'the run diverged' + (when >= 0 ? ' at t = ' + when.toFixed(2)
+                                                      + ' s: nothing to draw from there' : '')
+                             : [gap ? 'shaft in the backlash gap' : '',
+                                sat ? 'torque at its limit' : ''].filter(Boolean).join('; ');
       } else {
         el.textContent = q === 't' ? slider.value.toFixed(2) : fmt(v(q));
       }
