@@ -30,6 +30,8 @@ CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 SERVER_TIMEOUT = 60.0
+#: How long a browser test waits for the page to show something (s).
+TIMEOUT_S = float(os.environ.get("TWOMASS_SCREEN_TIMEOUT", "60"))
 
 
 def wait_until(predicate, timeout: float, interval: float = 0.05):
@@ -132,3 +134,32 @@ def browser():
             yield b
         finally:
             b.close()
+
+
+@pytest.fixture
+def new_page(app_server, browser):
+    """``new_page(viewport, **context options)``: a page of a fresh browser context on the
+    served app (``page.base`` its address, ``page.errors`` its uncaught errors); every context
+    closes after the test."""
+    contexts = []
+
+    def make(viewport, **kw):
+        ctx = browser.new_context(viewport=viewport, **kw)
+        ctx.set_default_timeout(TIMEOUT_S * 1000)
+        contexts.append(ctx)
+        p = ctx.new_page()
+        p.base = app_server[0]
+        p.errors = []
+        p.on("pageerror", lambda e: p.errors.append(str(e)))
+        return p
+    try:
+        yield make
+    finally:
+        for ctx in contexts:
+            ctx.close()
+
+
+@pytest.fixture
+def page(new_page):
+    """A page on a 1366 x 768 screen (a projector)."""
+    return new_page({"width": 1366, "height": 768})

@@ -19,8 +19,7 @@ import numpy as np
 import pytest
 from conftest import wait_until
 
-from test_app_screen import (TIMEOUT_S, _open, _read, _tab, page,  # noqa: F401
-                             screen_mismatches, wait_settled)
+from test_app_screen import TIMEOUT_S, _open, _read, _tab, screen_mismatches, wait_settled
 
 _FOCUSED = r"""() => {
   let a = document.activeElement;

@@ -15,8 +15,8 @@ import numpy as np
 from conftest import wait_until
 
 import twomass as tm
-from test_app_screen import (TIMEOUT_S, _open, _press, _read, numbers_differ, page,  # noqa: F401
-                             screen_mismatches, url_state, wait_settled)
+from test_app_screen import (TIMEOUT_S, _open, _press, _read, numbers_differ, screen_mismatches,
+                             url_state, wait_settled)
 from twomass_app.guide import GuideView, differences, figure_values
 from twomass_app.paper_figures import FIGURES
 from twomass_app.store import Store

@@ -15,8 +15,7 @@ import re
 
 from conftest import wait_until
 
-from test_app_screen import (TIMEOUT_S, _open, _tab, _url, page,  # noqa: F401
-                             screen_mismatches, wait_settled)
+from test_app_screen import TIMEOUT_S, _open, _tab, _url, screen_mismatches, wait_settled
 from twomass_app.glossary import CONTROLS, ROWS
 
 _HELP = r"""() => {

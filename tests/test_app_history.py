@@ -11,7 +11,6 @@ import pytest
 from conftest import wait_until
 
 import twomass as tm
-from test_app_screen import page  # noqa: F401 - the screen tests' page (1366x768, errors kept)
 from twomass_app import store as store_mod
 from twomass_app.state import FIELDS
 from twomass_app.store import Store

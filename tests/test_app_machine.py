@@ -21,7 +21,7 @@ from conftest import wait_until
 from scipy.integrate import cumulative_trapezoid
 
 import twomass as tm
-from test_app_screen import (TIMEOUT_S, VIEWPORTS, _open, _press, _url, page,  # noqa: F401
+from test_app_screen import (TIMEOUT_S, VIEWPORTS, _open, _press, _url,  # noqa: F401
                              screenshot_dir, url_state, wait_settled)
 from twomass_app.compare_view import CompareView
 from twomass_app.compute import compute, twist_scale
@@ -376,37 +376,28 @@ def test_the_machine_follows_the_cursor_the_plots_and_the_parameters(page):
 @pytest.mark.browser
 @pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 @pytest.mark.parametrize("viewport", list(VIEWPORTS))
-def test_the_machine_fits_every_screen(app_server, browser, screenshot_dir, viewport):
+def test_the_machine_fits_every_screen(new_page, screenshot_dir, viewport):
     """Both drawings whole and legible (drawn text ≥ 10 px), side by side on a wide screen and
     one above the other on a phone, the play button a 40 px touch target there, no sideways
     scroll; a screenshot of each."""
     w, h = VIEWPORTS[viewport]
     phone = w < 700
-    ctx = browser.new_context(viewport={"width": w, "height": h}, has_touch=phone,
-                              is_mobile=phone)
-    ctx.set_default_timeout(TIMEOUT_S * 1000)
-    pg = ctx.new_page()
-    pg.base = app_server[0]
-    errors = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    try:
-        _open(pg, "?machine=on&inertia_ratio=5")
-        _settled(pg, f"opening at {viewport}")
-        shown = _shown(pg)
-        f, s = shown["fast"]["box"], shown["slow"]["box"]
-        assert pg.evaluate("document.documentElement.scrollWidth") <= w
-        for box in (f, s):
-            assert box[0] >= 0 and box[0] + box[2] <= w + 0.5 and box[2] >= 0.8 * 370
-        if phone:
-            assert s[1] >= f[1] + f[3]                    # one above the other
-        else:
-            assert f[0] + f[2] <= s[0] and f[1] < s[1] + s[3] and s[1] < f[1] + f[3]  # side by side
-        assert min(shown["fast"]["font"], shown["slow"]["font"]) >= 10
-        play = pg.get_by_role("button", name="▶ Play").bounding_box()
-        assert play["height"] >= (40 if phone else 24)
-        pg.locator("svg[data-machine=fast]").scroll_into_view_if_needed()
-        _frames(pg, 2)
-        pg.screenshot(path=str(screenshot_dir / f"{viewport}_machine.png"))
-    finally:
-        ctx.close()
-    assert errors == []
+    pg = new_page({"width": w, "height": h}, has_touch=phone, is_mobile=phone)
+    _open(pg, "?machine=on&inertia_ratio=5")
+    _settled(pg, f"opening at {viewport}")
+    shown = _shown(pg)
+    f, s = shown["fast"]["box"], shown["slow"]["box"]
+    assert pg.evaluate("document.documentElement.scrollWidth") <= w
+    for box in (f, s):
+        assert box[0] >= 0 and box[0] + box[2] <= w + 0.5 and box[2] >= 0.8 * 370
+    if phone:
+        assert s[1] >= f[1] + f[3]                    # one above the other
+    else:
+        assert f[0] + f[2] <= s[0] and f[1] < s[1] + s[3] and s[1] < f[1] + f[3]  # side by side
+    assert min(shown["fast"]["font"], shown["slow"]["font"]) >= 10
+    play = pg.get_by_role("button", name="▶ Play").bounding_box()
+    assert play["height"] >= (40 if phone else 24)
+    pg.locator("svg[data-machine=fast]").scroll_into_view_if_needed()
+    _frames(pg, 2)
+    pg.screenshot(path=str(screenshot_dir / f"{viewport}_machine.png"))
+    assert pg.errors == []

@@ -51,24 +51,6 @@ _BOXES = r"""() => {
 }"""
 
 
-@pytest.fixture
-def context_of(app_server, browser):
-    contexts = []
-
-    def make(viewport, **kw):
-        ctx = browser.new_context(viewport=viewport, **kw)
-        ctx.set_default_timeout(TIMEOUT_S * 1000)
-        contexts.append(ctx)
-        page = ctx.new_page()
-        page.base = app_server[0]
-        page.errors = []
-        page.on("pageerror", lambda e: page.errors.append(str(e)))
-        return page
-    yield make
-    for ctx in contexts:
-        ctx.close()
-
-
 def _boxes(page):
     return page.evaluate(_BOXES)
 
@@ -79,16 +61,16 @@ def _small(items, label):
             if it["h"] < TOUCH_PX - 0.5]
 
 
-def _phone(context_of):
-    page = context_of(PHONE, is_mobile=True, has_touch=True)
+def _phone(new_page):
+    page = new_page(PHONE, is_mobile=True, has_touch=True)
     _open(page)
     # the drawer folds on document_ready: wait until no slider is on screen
     assert wait_until(lambda: not _boxes(page)["handles"], TIMEOUT_S), "the drawer stays open"
     return page
 
 
-def test_phone_shows_one_column_with_full_width_plots_on_the_first_screen(context_of):
-    page = _phone(context_of)
+def test_phone_shows_one_column_with_full_width_plots_on_the_first_screen(new_page):
+    page = _phone(new_page)
     b = _boxes(page)
     assert b["meta"] == "width=device-width, initial-scale=1"
     assert b["scrollWidth"] <= b["innerWidth"] == PHONE["width"]
@@ -113,8 +95,8 @@ def test_phone_shows_one_column_with_full_width_plots_on_the_first_screen(contex
     assert page.errors == []
 
 
-def test_phone_tabs_scroll_free_and_touch_sized(context_of):
-    page = _phone(context_of)
+def test_phone_tabs_scroll_free_and_touch_sized(new_page):
+    page = _phone(new_page)
     bad = []
     for sub in ("Frequency responses", "Poles", "Coefficient diagram", "Time responses"):
         _tab(page, sub)
@@ -149,8 +131,8 @@ def test_phone_tabs_scroll_free_and_touch_sized(context_of):
     assert page.errors == []
 
 
-def test_phone_drawer_opens_with_touch_sized_controls_that_work(context_of):
-    page = _phone(context_of)
+def test_phone_drawer_opens_with_touch_sized_controls_that_work(new_page):
+    page = _phone(new_page)
     page.get_by_text("Parameters").first.tap()
     assert wait_until(lambda: len(_boxes(page)["handles"]) >= 10, TIMEOUT_S), "drawer not open"
     b = _boxes(page)
@@ -167,8 +149,8 @@ def test_phone_drawer_opens_with_touch_sized_controls_that_work(context_of):
     assert page.errors == []
 
 
-def test_projector_keeps_the_controls_beside_the_plots(context_of):
-    page = context_of(PROJECTOR)
+def test_projector_keeps_the_controls_beside_the_plots(new_page):
+    page = new_page(PROJECTOR)
     _open(page)
     assert wait_until(lambda: len(_boxes(page)["handles"]) >= 10, TIMEOUT_S), "drawer folded"
     b = _boxes(page)

@@ -15,8 +15,7 @@ import numpy as np
 from conftest import wait_until
 
 import twomass as tm
-from test_app_screen import (TIMEOUT_S, _open, _press, _url, page,  # noqa: F401
-                             screen_mismatches, wait_settled)
+from test_app_screen import TIMEOUT_S, _open, _press, _url, screen_mismatches, wait_settled
 from twomass_app.compare_view import CompareView
 from twomass_app.compute import frequency_grid
 from twomass_app.state import parse_pin

@@ -12,8 +12,7 @@ from __future__ import annotations
 import pytest
 from conftest import wait_until
 
-from test_app_screen import (TIMEOUT_S, _open, _url, page,  # noqa: F401
-                             screen_mismatches, wait_settled)
+from test_app_screen import TIMEOUT_S, _open, _url, screen_mismatches, wait_settled
 
 #: Sizes in CSS px of the page's text and the figures' fonts, and the figures' boxes.
 _SIZES = r"""() => {
@@ -105,20 +104,9 @@ def test_the_toggle_switches_sizes_back_and_forth_and_the_link_follows(page):
 
 
 @pytest.fixture
-def zoomed(app_server, browser):
+def zoomed(new_page):
     """A page at 150 % zoom on a 1366 x 768 screen: 911 x 512 CSS px, 1.5 device px per px."""
-    base, _ = app_server
-    ctx = browser.new_context(viewport={"width": 911, "height": 512}, device_scale_factor=1.5)
-    ctx.set_default_timeout(TIMEOUT_S * 1000)
-    p = ctx.new_page()
-    p.base = base
-    errors = []
-    p.on("pageerror", lambda e: errors.append(str(e)))
-    p.errors = errors
-    try:
-        yield p
-    finally:
-        ctx.close()
+    return new_page({"width": 911, "height": 512}, device_scale_factor=1.5)
 
 
 def test_presentation_at_150_percent_zoom_has_no_sideways_scroll_and_shows_a_plot(zoomed):

@@ -22,7 +22,7 @@ from urllib.parse import parse_qsl
 import control
 import numpy as np
 import pytest
-from conftest import wait_until
+from conftest import TIMEOUT_S, wait_until
 
 import twomass as tm
 from twomass_app.layout import DRAWER, NARROW_PX
@@ -30,7 +30,6 @@ from twomass_app.layout import DRAWER, NARROW_PX
 pytestmark = [pytest.mark.browser,
               pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")]
 
-TIMEOUT_S = float(os.environ.get("TWOMASS_SCREEN_TIMEOUT", "60"))
 
 # -- reading the page ---------------------------------------------------------------------
 #: Every element of the page, shadow roots included, as {kind, ...} records a test can check.
@@ -586,20 +585,6 @@ class Checker:
 
 
 # -- the page -------------------------------------------------------------------------------
-@pytest.fixture
-def page(app_server, browser):
-    base, _ = app_server
-    ctx = browser.new_context(viewport={"width": 1366, "height": 768})
-    ctx.set_default_timeout(TIMEOUT_S * 1000)
-    p = ctx.new_page()
-    p.base = base
-    errors = []
-    p.on("pageerror", lambda e: errors.append(str(e)))
-    p.errors = errors
-    try:
-        yield p
-    finally:
-        ctx.close()
 
 
 def _open(page, query=""):
@@ -854,67 +839,59 @@ def _painted(page):
 
 
 @pytest.mark.parametrize("viewport", list(VIEWPORTS))
-def test_screenshots_of_every_tab(app_server, browser, screenshot_dir, viewport):
+def test_screenshots_of_every_tab(new_page, screenshot_dir, viewport):
     """A screenshot of every top-level tab and Compare sub-tab, each after its data is shown."""
     w, h = VIEWPORTS[viewport]
-    ctx = browser.new_context(viewport={"width": w, "height": h})
-    ctx.set_default_timeout(TIMEOUT_S * 1000)
-    page = ctx.new_page()
-    page.base = app_server[0]
-    errors = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    try:
-        _open(page)
-        shots = []
+    page = new_page({"width": w, "height": h})
+    _open(page)
+    shots = []
 
-        def shot(name):
-            _painted(page)
-            path = screenshot_dir / f"{viewport}_{name}.png"
-            page.screenshot(path=str(path))
-            shots.append(path)
+    def shot(name):
+        _painted(page)
+        path = screenshot_dir / f"{viewport}_{name}.png"
+        page.screenshot(path=str(path))
+        shots.append(path)
 
-        if w <= NARROW_PX:      # a phone: the controls' drawer opens folded; open it to read them
-            page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('{DRAWER}')"
-                                   ".collapsed")
-            shot("compare_folded")
-            page.get_by_text("Parameters").first.click()
-            page.locator(".noUi-handle").first.wait_for(state="visible")
-            assert not wait_settled(lambda: screen_mismatches(page))
-            shot("drawer_open")
-            page.get_by_text("Parameters").first.click()
-        else:
-            assert not wait_settled(lambda: screen_mismatches(page))
+    if w <= NARROW_PX:      # a phone: the controls' drawer opens folded; open it to read them
+        page.wait_for_function(f"() => Bokeh.documents[0].get_model_by_name('{DRAWER}')"
+                               ".collapsed")
+        shot("compare_folded")
+        page.get_by_text("Parameters").first.click()
+        page.locator(".noUi-handle").first.wait_for(state="visible")
+        assert not wait_settled(lambda: screen_mismatches(page))
+        shot("drawer_open")
+        page.get_by_text("Parameters").first.click()
+    else:
+        assert not wait_settled(lambda: screen_mismatches(page))
 
-        for k, (sub, (source, column)) in enumerate(SUB_TABS.items()):
-            _tab(page, sub)
-            page.wait_for_function("""([n, c]) => { const s = Bokeh.documents[0]
-                .get_model_by_name(n); return !!(s && s.data[c] && s.data[c].length > 0); }""",
-                                   arg=[source, column])
-            shot(f"compare_{k}_{sub.split()[0].lower()}")
-        _tab(page, "Time responses")
-        _tab(page, "Robustness map")
-        page.locator("select").filter(has_text="30").first.select_option("10")
-        page.get_by_role("button", name="Compute maps").click()
-        page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
-            'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""")
-        shot("robustness")
-        _tab(page, "Variants")
-        assert not wait_settled(lambda: screen_mismatches(page, variants=True,
-                                                          controls=w > NARROW_PX))
-        shot("variants")
-        _tab(page, "Theory")
-        page.locator("math").nth(5).wait_for(state="attached")
-        shot("theory")
-        _tab(page, "Export / import")
-        page.get_by_text("Load parameters").first.wait_for()
-        shot("export")
-        for path in shots:
-            data = path.read_bytes()
-            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, path
-        print(f"\n{len(shots)} screenshots at {viewport} in {screenshot_dir}")
-        assert errors == []
-    finally:
-        ctx.close()
+    for k, (sub, (source, column)) in enumerate(SUB_TABS.items()):
+        _tab(page, sub)
+        page.wait_for_function("""([n, c]) => { const s = Bokeh.documents[0]
+            .get_model_by_name(n); return !!(s && s.data[c] && s.data[c].length > 0); }""",
+                               arg=[source, column])
+        shot(f"compare_{k}_{sub.split()[0].lower()}")
+    _tab(page, "Time responses")
+    _tab(page, "Robustness map")
+    page.locator("select").filter(has_text="30").first.select_option("10")
+    page.get_by_role("button", name="Compute maps").click()
+    page.wait_for_function("""() => { const s = Bokeh.documents[0].get_model_by_name(
+        'robustness_fast'); return !!(s && s.data.image && s.data.image.length === 1); }""")
+    shot("robustness")
+    _tab(page, "Variants")
+    assert not wait_settled(lambda: screen_mismatches(page, variants=True,
+                                                      controls=w > NARROW_PX))
+    shot("variants")
+    _tab(page, "Theory")
+    page.locator("math").nth(5).wait_for(state="attached")
+    shot("theory")
+    _tab(page, "Export / import")
+    page.get_by_text("Load parameters").first.wait_for()
+    shot("export")
+    for path in shots:
+        data = path.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, path
+    print(f"\n{len(shots)} screenshots at {viewport} in {screenshot_dir}")
+    assert page.errors == []
 
 
 #: Compare sub-tabs and a source (and column) that holds data once the tab is shown.

@@ -184,8 +184,7 @@ class ObserverColumn(pn.viewable.Viewer):
         if "time" in groups and self.machine is not None and self.store.state.machine == "on":
             self.machine.update(res)
         if "stability" in groups and o in res.stability:
-            self.stability_text.object = stability_html(o, res.stability[o],
-                                                        res.open_loop[o]["points"])
+            self.stability_text.object = stability_html(o, res.stability[o])
 
     def present(self, on: bool) -> None:
         """Presentation mode on or off: the figures' fonts and heights, the table folded, the

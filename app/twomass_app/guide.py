@@ -15,8 +15,8 @@ from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .layout import WRAP_CSS, touch
 from .paper_figures import BY_KEY, FIGURES, KEYS, facts
-from .state import FIELDS, DashboardState, same, value_text
-from .views import DEFAULTS
+from .state import FIELDS, DashboardState, field_text, same, value_text
+from .views import DEFAULTS, show_quietly
 
 #: Select option label -> URL value.
 OPTIONS = {"— none —": "none", **{f.title: f.key for f in FIGURES}}
@@ -46,15 +46,9 @@ def differences(key: str, state) -> list[str]:
         now = getattr(state, name)
         if not same(now, want[name]):
             label = DashboardState.param[name].label
-            out.append(f"{label} {_text(name, now)} (figure: {_text(name, want[name])})")
+            out.append(f"{label} {field_text(name, now)} (figure: "
+                       f"{field_text(name, want[name])})")
     return out
-
-
-def _text(name: str, value) -> str:
-    """A value as the controls show it: model errors in signed percent."""
-    if name.startswith("err_") and isinstance(value, float):
-        return f"{100 * value:+.3g} %"
-    return value_text(value)
 
 
 class GuideView(pn.viewable.Viewer):
@@ -127,12 +121,7 @@ class GuideView(pn.viewable.Viewer):
         key = self.store.state.figure
         order = [f.key for f in FIGURES]
         with pn.io.hold():
-            if self.select.value != key:
-                self._showing = True
-                try:
-                    self.select.value = key
-                finally:
-                    self._showing = False
+            show_quietly(self, self.select, key)
             self.buttons["‹ Previous"].disabled = key not in order[1:]
             self.buttons["Next ›"].disabled = key == order[-1]
             changed = differences(key, self.store.state) if key in BY_KEY else []

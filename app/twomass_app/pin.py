@@ -15,9 +15,8 @@ import twomass as tm
 
 from .compat import skip_server_debounce
 from .compute import OBSERVERS, compute_scenarios
-from .guide import _text
 from .layout import FOCUS_CSS, WRAP_CSS, touch
-from .state import FIELDS, DashboardState, parse_pin, pin_query, same
+from .state import FIELDS, DashboardState, field_text, parse_pin, pin_query, same
 
 _CSS = """
 .tm-pin { color: #1a1a1a; font-size: var(--tm-text-font, 13px); margin: 2px 0; }
@@ -32,7 +31,8 @@ def pin_differences(pinned: dict, now: dict) -> list[str]:
     for name in FIELDS:
         if not same(pinned[name], now[name]):
             label = DashboardState.param[name].label
-            out.append(f"{label} {_text(name, pinned[name])} → {_text(name, now[name])}")
+            out.append(f"{label} {field_text(name, pinned[name])} → "
+                       f"{field_text(name, now[name])}")
     return out
 
 

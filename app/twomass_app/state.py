@@ -184,6 +184,14 @@ def value_text(value) -> str:
     return repr(value) if isinstance(value, str) else str(value)
 
 
+def field_text(name: str, value) -> str:
+    """A field's value as the controls show it: model errors in signed percent ("+20 %"),
+    everything else as :func:`value_text`."""
+    if name.startswith("err_") and isinstance(value, float):
+        return f"{100 * value:+.3g} %"
+    return value_text(value)
+
+
 def _shown(text: str) -> str:
     text = text if len(text) <= MAX_NOTICE_VALUE else text[:MAX_NOTICE_VALUE] + "…"
     return repr(text)

@@ -218,18 +218,16 @@ def annotation_html(observer: str, ann: dict) -> str:
 
 
 # -- the open loop's stability --------------------------------------------------------------
-def stability_html(observer: str, st, points: dict) -> str:
+def stability_html(observer: str, st) -> str:
     """The Stability tab's words under its plots: the Nyquist count and the stable gain range
     (``twomass.LoopStability.summary``), each crossover with its margin, and how to read the
     Nyquist plot: ``<div data-stability="<observer>">``."""
     e = html.escape
     lines = [st.summary()]
-    for w, db, kind in zip(points["w"], points["db"], points["kind"]):
-        if kind == "gain":
-            continue
-        k = 10 ** (-db / 20)
-        lines.append(f"□ ∠L = −180° at ω = {w:.3g} rad/s, |L| = {10 ** (db / 20):.3g}: a loop "
-                     f"gain ×{k:.3g} ({-db:.3g} dB) puts a closed-loop pole on the imaginary axis")
+    for w, k in zip(st.critical_frequencies, st.critical_gains):
+        lines.append(f"□ ∠L = −180° at ω = {w:.3g} rad/s, |L| = {1 / k:.3g}: a loop "
+                     f"gain ×{k:.3g} ({20 * math.log10(k):.3g} dB) puts a closed-loop pole on "
+                     "the imaginary axis")
     m = st.margins
     if not math.isinf(m.phase_margin):
         lines.append(f"○ |L| = 1 at ω = {m.omega_phase:.3g} rad/s with phase margin "

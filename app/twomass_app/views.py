@@ -67,6 +67,17 @@ class NoticeView(pn.viewable.Viewer):
         return self.pane
 
 
+def show_quietly(view, widget, value) -> None:
+    """Show ``value`` in ``widget`` as the state's, not as a user's choice: ``view._showing``
+    is True while the widget's watchers run (they return at once then)."""
+    if widget.value != value:
+        view._showing = True
+        try:
+            widget.value = value
+        finally:
+            view._showing = False
+
+
 CUSTOM = "custom"
 #: Every field's default (the paper's Fig. 13 setting).
 DEFAULTS = {k: getattr(tm.Scenario(), k) for k in FIELDS}
@@ -123,13 +134,7 @@ class PresetView(pn.viewable.Viewer):
         self._show()
 
     def _show(self) -> None:
-        name = matching_preset(self.store.fields())
-        if self.select.value != name:
-            self._showing = True
-            try:
-                self.select.value = name
-            finally:
-                self._showing = False
+        show_quietly(self, self.select, matching_preset(self.store.fields()))
 
     def __panel__(self):
         return self.select
