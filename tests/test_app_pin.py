@@ -134,3 +134,24 @@ def test_pin_in_the_browser_and_its_link(page):
     assert wait_until(lambda: page.evaluate(_PINNED)["line"] is None, TIMEOUT_S)
     assert math.isclose(float(_url(page)["inertia_ratio"]), 0.2)
     assert page.errors == []
+
+
+def test_the_ranges_hold_the_pinned_run_too():
+    """The speed and torque ranges are fitted to what is drawn: the current run and the pinned
+    one. Pinned: a 2 rad/s speed step (its ω_L overshoots past 2.5 rad/s, its T_M reaches the
+    1.2 N m limit); now: 1 rad/s (ω_L at most ~1.5)."""
+    s = Store()
+    c = CompareView(s)
+    s.apply({"ref_step": 2.0})
+    c.pin.buttons["Pin this run (A)"].clicks += 1
+    s.apply({"ref_step": 1.0})
+    pinned = [tm.simulate(tm.Scenario(ref_step=2.0, observer=o)) for o in ("fast", "slow")]
+    top = max(float(np.max(r.omega_L)) for r in pinned)
+    low_T = min(float(np.min(r.T_M)) for r in pinned)
+    now = [tm.simulate(tm.Scenario(observer=o)) for o in ("fast", "slow")]
+    assert top > max(float(np.max(r.omega_L)) for r in now) + 0.5   # (the case is telling)
+    speed, torque = c.ranges.ranges["speed"], c.ranges.ranges["torque"]
+    assert speed.end >= top and speed.reset_end >= top
+    assert torque.start <= low_T
+    c.pin.buttons["Unpin"].clicks += 1                 # unpinned: fitted to the run alone
+    assert speed.end < top

@@ -231,6 +231,7 @@ class CompareView(pn.viewable.Viewer):
         store.state.param.watch(self._on_annotations, "annotations")
         store.state.param.watch(self._on_presentation, "presentation")
         store.state.param.watch(self._on_machine, "machine")
+        store.state.param.watch(self._on_pin, "pin")       # (after the pin view's watcher)
         if store.results is not None:
             self._on_results()
         if store.state.machine == "on":
@@ -243,11 +244,17 @@ class CompareView(pn.viewable.Viewer):
 
     def _on_results(self, *events) -> None:
         with pn.io.hold():
-            self.ranges.fit(self.store.results)
+            self.ranges.fit(self.store.results, self.pin.results)
             if self.player is not None and self.store.state.machine == "on":
                 self.player.update(self.store.results)
             for column in self.columns.values():
                 column.new_results()
+
+    def _on_pin(self, *events) -> None:
+        """A run pinned or unpinned: the time ranges fit both runs (or the current one)."""
+        if self.store.results is not None:
+            with pn.io.hold():
+                self.ranges.fit(self.store.results, self.pin.results)
 
     def _on_machine(self, *events) -> None:
         """The machine shown or hidden: built the first time (both observers' drawings, the

@@ -208,7 +208,7 @@ class ObserverFigures:
             self.pinned_time.data = {"t": [], "omega_L": [], "T_M": []}
             self.pinned_freq.data = {"w": [], "obs_db": [], "ref_db": []}
             return
-        cols = {k: res.time[o][k] for k in ("t", "omega_L", "T_M")}
+        cols = {k: res.time[o][k] for k in PINNED_COLUMNS}
         rows = shown_rows(cols)
         self.pinned_time.data = {k: np.asarray(v)[rows] for k, v in cols.items()}
         self.pinned_freq.data = {k: res.freq[o][k] for k in ("w", "obs_db", "ref_db")}
@@ -522,6 +522,8 @@ def shared_ranges() -> dict:
 
 
 #: shared time-figure ranges the server fits to the data -> the time columns they span
+#: The pinned run's columns drawn on the time plots (faint grey, :meth:`ObserverFigures.pin`).
+PINNED_COLUMNS = ("t", "omega_L", "T_M")
 FITTED = {"t": ("t",), "speed": tuple(line[0] for line in SPEED_LINES),
           "torque": tuple(line[0] for line in TORQUE_LINES)}
 
@@ -545,11 +547,15 @@ class RangeFitter:
         self.ranges = ranges
         self._fitted: dict[str, tuple[float, float]] = {}
 
-    def fit(self, res) -> None:
-        """Fit to ``res.time`` (a ``compute.Results``); call inside ``pn.io.hold()``."""
+    def fit(self, res, pinned=None) -> None:
+        """Fit to ``res.time`` (a ``compute.Results``) and the lines drawn of a pinned run's
+        (``pinned``: its Results, or None); call inside ``pn.io.hold()``."""
         for key, cols in FITTED.items():
-            v = np.concatenate([np.asarray(res.time[o][c], dtype=float).ravel()
-                                for o in res.time for c in cols])
+            parts = [res.time[o][c] for o in res.time for c in cols]
+            if pinned is not None:
+                parts += [pinned.time[o][c] for o in pinned.time for c in cols
+                          if c in PINNED_COLUMNS]
+            v = np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
             v = v[np.isfinite(v)]
             if v.size == 0:
                 continue
