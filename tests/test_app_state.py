@@ -350,15 +350,22 @@ def _check_data(dash, compute_mod):
         state.view = "both"              # hidden columns and tabs get their data when shown
         dash.compare.columns[o].tabs.active = 1
         loop = scen.loop()
-        w = np.logspace(-2, 2.5, compute_mod.N_FREQ) * math.sqrt(scen.K_s / scen.J_total)
-        np.testing.assert_allclose(np.asarray(figs.freq.data["w"], dtype=float), w, rtol=1e-6)
-        fr = loop.frequency_response(w, ("plant_observed", "plant_bare", "ref_to_omega_L"))
+        grid = np.logspace(-2, 2.5, compute_mod.N_FREQ) * math.sqrt(scen.K_s / scen.J_total)
+        w = np.asarray(figs.freq.data["w"], dtype=float)     # the log grid and refinements
+        assert np.all(np.diff(w) > 0)
+        assert np.max(np.min(np.abs(w[None, :] - grid[:, None]), axis=1) / grid) <= 1e-6
+        # the page holds ω in float32: the server evaluated at an ω within half a float32 step
+        # (2^-24 relative) of it, which near the bare plant's undamped resonance moves |P|
+        names = ("plant_observed", "plant_bare", "ref_to_omega_L")
+        frs = [loop.frequency_response(w * (1 + e * 2.0 ** -24), names) for e in (-1, 0, 1)]
         for col, name in (("obs_db", "plant_observed"), ("bare_db", "plant_bare"),
                           ("ref_db", "ref_to_omega_L")):
             got = np.asarray(figs.freq.data[col])
             assert got.dtype == np.float32
-            np.testing.assert_allclose(got, 20 * np.log10(np.abs(fr[name])), rtol=1e-5, atol=1e-5,
-                                       err_msg=f"{o} {col}")
+            want = np.array([20 * np.log10(np.abs(fr[name])) for fr in frs])
+            tol = 1e-5 * np.abs(want[1]) + 1e-5
+            ok = (got >= want.min(axis=0) - tol) & (got <= want.max(axis=0) + tol)
+            assert ok.all(), (o, col, np.flatnonzero(~ok)[:5])
 
         dash.compare.columns[o].tabs.active = 2
         for src, real in ((figs.pole_real, True), (figs.pole_nom, False)):
@@ -547,7 +554,7 @@ def test_hidden_tab_gets_current_data_when_opened(dash_mod, compute_mod):
     w = np.asarray(dash.compare.figs["fast"].freq.data["w"], dtype=float)
     want = 20 * np.log10(np.abs(scen.loop().frequency_response(w, ("plant_observed",))["plant_observed"]))
     np.testing.assert_allclose(dash.compare.figs["fast"].freq.data["obs_db"], want, rtol=1e-4, atol=1e-4)
-    assert not np.allclose(want, before)
+    assert want.shape != before.shape or not np.allclose(want, before)   # (a new grid, or values)
 
 
 

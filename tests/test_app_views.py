@@ -35,7 +35,9 @@ def test_a_hidden_tab_joins_the_document_when_it_is_opened(dash):
     dash.compare._on_tab(type("Event", (), {"new": 1})())
     assert fast.boxes["freq"].objects and len(doc.models) > models
     w = fast.figs.freq.data["w"]
-    assert len(w) == 400 and w[0] == pytest.approx(1e-2, rel=1e-12)   # ω grid (J, K_s = 1)
+    # the ω grid (J, K_s = 1): 1e-2 .. 10^2.5 rad/s, 400 log points and the refinement's
+    assert len(w) > 400 and w[0] == pytest.approx(1e-2, rel=1e-7)
+    assert w[-1] == pytest.approx(10 ** 2.5, rel=1e-7)
     for i, name in enumerate(MAIN_TABS[1:], 1):
         dash.main_tabs.active = i
         assert len(dash.boxes[name].objects) == 1 and name in dash.views

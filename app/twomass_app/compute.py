@@ -40,10 +40,50 @@ class Results:
     machine: dict = field(default_factory=dict)    # observer -> machine_data(): the schematic's numbers
 
 
-def frequency_grid(scenario: tm.Scenario) -> np.ndarray:
-    """Log grid that depends only on J_total and K_s, so zoom survives R0 changes (rad/s)."""
+#: Lightly damped poles (damping ratio below this) get frequencies of their own.
+REFINE_DAMPING = 0.3
+#: Frequencies per refined pole: ω_d + σ tan(φ), φ evenly in ±1.45 rad (±8.2 σ about the
+#: peak, densest at it), for a pole −σ ± jω_d.
+REFINE_POINTS = 41
+
+
+def _refinement(poles, lo: float, hi: float) -> np.ndarray:
+    """Frequencies (rad/s) about each lightly damped pole with ω_d in (lo, hi): a resonance
+    peak of half-power width ~2σ is then drawn to within 1 % of its height. Undamped poles
+    (σ below 1e-9 ω_d: the bare plant's resonance, an infinite peak) get none."""
+    out = []
+    for p in np.asarray(poles, dtype=complex):
+        wd, sigma = abs(p.imag), abs(p.real)
+        if not (np.isfinite(p) and p.imag > 0 and lo < wd < hi):
+            continue
+        if sigma < 1e-9 * wd or sigma >= REFINE_DAMPING * abs(p):
+            continue
+        w = wd + sigma * np.tan(np.linspace(-1.45, 1.45, REFINE_POINTS))
+        out.append(w[(w > lo) & (w < hi)])
+    return np.concatenate(out) if out else np.empty(0)
+
+
+def frequency_grid(scenario: tm.Scenario, loops=None) -> np.ndarray:
+    """The Bode and Nyquist plots' frequencies (rad/s, increasing).
+
+    A log grid that depends only on J_total and K_s (so a zoom survives an R0 change), plus
+    :func:`_refinement` points about the lightly damped poles, closed and open loop, of the
+    fast, slow and PI loops of ``scenario``'s fields (``loops``: those loops, if built),
+    except within 1 % of the real plant's ω_r and ω_a (eqs. 3, 4).
+    """
     base = math.sqrt(scenario.K_s / scenario.J_total)
-    return np.logspace(-2, 2.5, N_FREQ) * base
+    w = np.logspace(-2, 2.5, N_FREQ) * base
+    if loops is None:
+        loops = [_loop(scenario.replace(observer=o)) for o in OBSERVERS + ("pi",)]
+    extra = np.concatenate([_refinement(np.concatenate([lp.poles, lp.open_loop_poles]),
+                                        w[0], w[-1]) for lp in loops])
+    # none within 1 % of the real plant's undamped resonance and anti-resonance: the bare
+    # plant's infinite peak and dip stay drawn as the log grid draws them (its range fitted to
+    # the curves, not to a spike)
+    real = scenario.real_plant()
+    for w0 in (real.omega_r, real.omega_a):
+        extra = extra[np.abs(extra / w0 - 1.0) >= 0.01]
+    return np.unique(np.concatenate([w, extra]))
 
 
 def _db(h):
@@ -185,8 +225,8 @@ def _loop(scenario, real=True):
     return tm.sampled.discrete_or_continuous(scenario, real=real)
 
 
-def _frequency_grid(scenario):
-    w = frequency_grid(scenario)
+def _frequency_grid(scenario, loops=None):
+    w = frequency_grid(scenario, loops)
     if scenario.sample_time > 0:     # the sampled response repeats above Nyquist: cut there
         w = w[w < math.pi / scenario.sample_time]
     return w
@@ -210,13 +250,14 @@ def compute_scenarios(scen: dict) -> Results:
     """All dashboard data for the scenarios of :func:`scenarios` (no UI, any thread)."""
     res = Results()
     base = scen["fast"]
-    w = _frequency_grid(base)
+    loops = {o: _loop(scen[o]) for o in OBSERVERS + ("pi",)}
+    w = _frequency_grid(base, list(loops.values()))
     real = base.real_plant()
     res.marks = {"omega_a": real.omega_a, "omega_r": real.omega_r,
                  "torque_limit": base.torque_limit}
     res.shortfall = tm.torque_shortfall(base)
     res.facts["disturbance_time"] = base.disturbance_time
-    pi_loop = _loop(scen["pi"])
+    pi_loop = loops["pi"]
     pi_fr = pi_loop.frequency_response(w, ("ref_to_omega_L", "load_to_omega_L"))
     pi_sim = tm.simulate(scen["pi"])
     res.metrics["pi"] = pi_sim.metrics
@@ -224,7 +265,7 @@ def compute_scenarios(scen: dict) -> Results:
     max_re = {}
     for o in OBSERVERS:
         s = scen[o]
-        loop = _loop(s)
+        loop = loops[o]
         fr = loop.frequency_response(w, ("plant_bare", "plant_observed", "ref_to_omega_L",
                                          "load_to_omega_L"))
         res.freq[o] = {
