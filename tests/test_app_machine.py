@@ -25,6 +25,7 @@ from test_app_screen import (TIMEOUT_S, VIEWPORTS, _open, _press, _url,  # noqa:
                              screenshot_dir, url_state, wait_settled)
 from twomass_app.compare_view import CompareView
 from twomass_app.compute import compute, twist_scale
+from twomass_app.layout import STICKY_CSS
 from twomass_app.machine import FRAME_COLUMNS, frames
 from twomass_app.state import DashboardState
 from twomass_app.store import Store
@@ -149,7 +150,9 @@ def test_the_player_is_not_synchronised_and_follows_the_results():
     st.apply({"t_end": 20.0, "disturbance_time": 10.0})
     assert p.slider.end == 20.0 and p.asks > asks
     assert c.columns["fast"].machine.frames.data["t"][-1] == 20.0
+    assert STICKY_CSS in c.machine_bar.stylesheets            # the player stays in view
     st.apply({"machine": "off"})
+    assert STICKY_CSS not in c.machine_bar.stylesheets        # the switch alone scrolls away
     assert not c.columns["slow"].machine.layout.visible
     assert not c.player_row.visible
     st.apply({"inertia_ratio": 2.0})                  # hidden: not sent

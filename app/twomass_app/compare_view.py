@@ -223,7 +223,7 @@ class CompareView(pn.viewable.Viewer):
         self.player = None              # the machines' player (.machine.Player), once shown
         self.machine_switch = touch(plain(store, "machine", options=MACHINE_OPTIONS))
         self.machine_bar = pn.Row(self.machine_switch, sizing_mode="stretch_width",
-                                  stylesheets=[WRAP_CSS, STICKY_CSS], name="machine_bar")
+                                  stylesheets=self._bar_css(), name="machine_bar")
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
@@ -273,6 +273,7 @@ class CompareView(pn.viewable.Viewer):
                 for o, column in self.columns.items():
                     column.machine = machines[o]
                     column.arrange_time()
+            self.machine_bar.stylesheets = self._bar_css()
             if self.player is None:
                 return
             self._show_player()
@@ -282,6 +283,11 @@ class CompareView(pn.viewable.Viewer):
                     column.machine.update(res)
             if on and res is not None:
                 self.player.update(res)
+
+    def _bar_css(self) -> list:
+        """The machine's bar wraps on a phone; it stays at the window's top while the machine
+        is shown (its cursor is on the plots below), and scrolls away with the page when not."""
+        return [WRAP_CSS] + ([STICKY_CSS] if self.store.state.machine == "on" else [])
 
     def _show_player(self) -> None:
         """The player is shown with the machine, while the time responses are (its cursor
