@@ -65,6 +65,21 @@ class Client(Session):
                 deadline = min(deadline, loop.time() + 0.3)
 
 
+    async def click(self, button: dict) -> None:
+        """Send a button's click event (as a browser does; no reply is awaited)."""
+        await self._send("PATCH-DOC", {"events": [{
+            "kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": {
+                "type": "event", "name": "button_click", "values": {
+                    "type": "map", "entries": [["model", {"id": button["id"]}]]}}}]})
+
+
+def _log_since(log_path, start: int) -> str:
+    """The server log written after byte ``start``."""
+    with open(log_path, errors="replace") as f:
+        f.seek(start)
+        return f.read()
+
+
 def _notices(messages) -> str:
     """The text of every notice the server sent (HTML unescaped)."""
     texts = []
@@ -200,19 +215,14 @@ def test_a_choice_and_a_click_in_one_burst_leave_no_traceback(app_server):
             for value in ("10", "20", "10"):
                 await c._send("PATCH-DOC", {"events": [{"kind": "ModelChanged",
                               "model": {"id": select["id"]}, "attr": "value", "new": value}]})
-                await c._send("PATCH-DOC", {"events": [{
-                    "kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": {
-                        "type": "event", "name": "button_click", "values": {
-                            "type": "map", "entries": [["model", {"id": button["id"]}]]}}}]})
+                await c.click(button)
             # a map drawn: the burst, sent before, has been handled (else the log says why)
             with contextlib.suppress(TimeoutError, asyncio.TimeoutError):
                 await c.wait_patch("cells per observer", timeout=60)
         finally:
             await c.close()
     _run(go())
-    with open(log_path, errors="replace") as f:
-        f.seek(start)
-        log = f.read()
+    log = _log_since(log_path, start)
     assert "Traceback" not in log and "_pending_writes" not in log, log[-3000:]
 
 
@@ -230,17 +240,13 @@ def test_the_machines_player_takes_any_value_and_the_server_ignores_it(app_serve
         try:
             slider = c.model("Slider", "time cursor")
             rate = c.model("Select", "speed")
-            button = _find(c.doc, lambda m: str(m.get("name")).endswith("Button") and
-                           m.get("attributes", {}).get("label", "").endswith("Play"), [])[0]
+            button = c.model("Button", "\u25B6 Play")
             replies = []
             for model, attr, value in ((slider, "value", NAN), (slider, "value", 1e308),
                                        (slider, "end", -5.0), (slider, "tags", ["x" * 1000]),
                                        (rate, "value", "abc"), (rate, "options", [])):
                 replies += await c.send(model, attr, value)
-            await c._send("PATCH-DOC", {"events": [{
-                "kind": "MessageSent", "msg_type": "bokeh_event", "msg_data": {
-                    "type": "event", "name": "button_click", "values": {
-                        "type": "map", "entries": [["model", {"id": button["id"]}]]}}}]})
+            await c.click(button)
             err = c.model("Slider", "Load inertia error")
             frames = _find(c.doc, lambda m: m.get("attributes", {}).get("name")
                            == "machine_frames_fast", [])[0]
@@ -261,5 +267,5 @@ def test_the_machines_player_takes_any_value_and_the_server_ignores_it(app_serve
     assert not [m for m in replies if m[0] == "PATCH-DOC"], replies     # nothing was recomputed
     # the real change is computed and the machine gets its frames
     assert _changed(after, frames["id"])
-    log = Path(log_path).read_text(errors="replace")[start:]
+    log = _log_since(log_path, start)
     assert "Traceback" not in log, log

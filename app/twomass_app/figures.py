@@ -61,6 +61,10 @@ def _line(f, src, x, y, label, color, dash="solid", width=2, view=None):
 
 #: The pinned run's lines: wide, faint and grey, drawn below the current run's.
 PINNED = {"line_color": "#7a7a7a", "line_alpha": 0.45, "line_width": 4}
+#: The pinned run's columns drawn: on the time plots and on the Bode plots
+#: (:meth:`ObserverFigures.pin`).
+PINNED_COLUMNS = ("t", "omega_L", "T_M")
+PINNED_FREQ_COLUMNS = ("w", "obs_db", "ref_db")
 
 
 def _pinned_line(f, src, x, y):
@@ -163,9 +167,9 @@ class ObserverFigures:
         self.levels = ColumnDataSource(name=f"phase_levels_{o}", data={"y": []})
         # the pinned run "A" (faint grey, no legend entry: the pin's line says what it is)
         self.pinned_time = ColumnDataSource(name=f"pinned_time_{o}",
-                                            data={"t": [], "omega_L": [], "T_M": []})
+                                            data={c: [] for c in PINNED_COLUMNS})
         self.pinned_freq = ColumnDataSource(name=f"pinned_freq_{o}",
-                                            data={"w": [], "obs_db": [], "ref_db": []})
+                                            data={c: [] for c in PINNED_FREQ_COLUMNS})
         self.annotated = ColumnDataSource(name=f"annotations_{o}",
                                           data={"x": [], "y": [], "marker": []})
         self.marks, self.limits, self.annotation_marks = [], [], {}
@@ -205,13 +209,13 @@ class ObserverFigures:
         ``compute.Results``; None: no pin). Call inside ``pn.io.hold()``."""
         o = self.observer
         if res is None:
-            self.pinned_time.data = {"t": [], "omega_L": [], "T_M": []}
-            self.pinned_freq.data = {"w": [], "obs_db": [], "ref_db": []}
+            self.pinned_time.data = {c: [] for c in PINNED_COLUMNS}
+            self.pinned_freq.data = {c: [] for c in PINNED_FREQ_COLUMNS}
             return
         cols = {k: res.time[o][k] for k in PINNED_COLUMNS}
         rows = shown_rows(cols)
         self.pinned_time.data = {k: np.asarray(v)[rows] for k, v in cols.items()}
-        self.pinned_freq.data = {k: res.freq[o][k] for k in ("w", "obs_db", "ref_db")}
+        self.pinned_freq.data = {k: res.freq[o][k] for k in PINNED_FREQ_COLUMNS}
 
     def present(self, on: bool) -> None:
         """Presentation mode on or off for every built figure and those built later (call
@@ -522,8 +526,6 @@ def shared_ranges() -> dict:
 
 
 #: shared time-figure ranges the server fits to the data -> the time columns they span
-#: The pinned run's columns drawn on the time plots (faint grey, :meth:`ObserverFigures.pin`).
-PINNED_COLUMNS = ("t", "omega_L", "T_M")
 FITTED = {"t": ("t",), "speed": tuple(line[0] for line in SPEED_LINES),
           "torque": tuple(line[0] for line in TORQUE_LINES)}
 
