@@ -39,3 +39,9 @@ from . import stability  # noqa: E402
 from .stability import LoopStability, loop_stability, torque_shortfall  # noqa: E402
 
 __all__ += ["stability", "loop_stability", "LoopStability", "torque_shortfall"]
+
+from .identification import Identification, identify, measured_margins  # noqa: E402
+from .measurement import FrequencyResponse, MeasurementError, read_measurement  # noqa: E402
+
+__all__ += ["identify", "Identification", "measured_margins", "read_measurement",
+            "FrequencyResponse", "MeasurementError"]

@@ -105,6 +105,39 @@ def _range_help(name: str, text: str) -> str:
     return f"{text}, in [{BOUNDS[name][0]:g}, {BOUNDS[name][1]:g}]"
 
 
+def _positive_number(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = parse_number(text, name)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return value
+    return parse
+
+
+def _identify(args) -> None:
+    """``twomass identify FILE``: the fit as a table or JSON (:meth:`Identification.to_dict`)."""
+    from .identification import PARAMETERS, identify
+
+    fit = identify(args.file, delay=not args.no_delay, band=args.band)
+    report = fit.to_dict()
+    if args.json:
+        print(json.dumps(report, allow_nan=False))
+        return
+    units = {"J_M": "kg m^2", "J_L": "kg m^2", "K_s": "N m/rad", "c_s": "N m s/rad", "delay": "s"}
+    lines = [f"{'parameter':<10}{'value':>14}{'95 % interval':>32}  unit"]
+    for name in PARAMETERS:
+        lo, hi = report["ci"][name]
+        lines.append(f"{name:<10}{report[name]:>14.6g}{f'{lo:.6g} .. {hi:.6g}':>32}  {units[name]}")
+    lo, hi = report["band_hz"]
+    lines.append(f"fit: {report['points']} points, {lo:.4g} to {hi:.4g} Hz, "
+                 f"NRMSE {report['nrmse_db']:.1f} dB; ω_a = {report['omega_a']:.5g} rad/s, "
+                 f"ω_r = {report['omega_r']:.5g} rad/s")
+    print("\n".join(lines))
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="twomass", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -125,6 +158,15 @@ def _build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", action="store_true", help="print JSON")
     w = sub.add_parser("warmup", help="compile the simulation kernels into numba's cache")
     w.set_defaults(run=lambda args: print(f"kernels ready in {__import__('twomass').warmup():.1f} s"))
+    i = sub.add_parser("identify", help="identify J_M, J_L, K_s, c_s and a delay from a "
+                                        "measured frequency response or time trace (CSV)")
+    i.add_argument("file", help="CSV: frequency_hz, magnitude_db, phase_deg[, coherence] or "
+                                "t, T_M, omega_M")
+    i.add_argument("--no-delay", action="store_true", help="fit no delay (τ = 0)")
+    i.add_argument("--band", nargs=2, type=_positive_number("--band"), metavar=("LO", "HI"),
+                   help="fit only between these frequencies (Hz)")
+    i.add_argument("--json", action="store_true", help="print JSON")
+    i.set_defaults(run=_identify)
     try:
         from .sim_cli import add_simulate_parser
     except ImportError:  # pragma: no cover - simulation not installed

@@ -177,11 +177,7 @@ class ClosedLoop:
 
     def __post_init__(self):
         P = self.plant
-        num_u, num_w, F = self.observer.polynomials()
-        if self.notch is not None:
-            # a notch N = N_n / N_d on the torque reference: T_M = N (num_u u - num_w ω_M) / F
-            N_n, N_d = self.notch.polynomials()
-            num_u, num_w, F = _mul(num_u, N_n), _mul(num_w, N_n), _mul(F, N_d)
+        num_u, num_w, F = self._controller_polynomials()
         M, N_L, C = P.side_polynomials()
         _, D_p = P.motor_polynomials()
         Nc, s = np.array([self.Kp, self.KI]), np.array([1.0, 0.0])
@@ -201,6 +197,37 @@ class ClosedLoop:
         }
         object.__setattr__(self, "polynomials", {k: (_trim(n), d) for k, (n, d) in polys.items()})
         object.__setattr__(self, "characteristic_polynomial", Phi)
+
+    def _controller_polynomials(self):
+        """(num_u, num_w, F) of ``T_M = (num_u u - num_w ω_M) / F``, the notch included."""
+        num_u, num_w, F = self.observer.polynomials()
+        if self.notch is not None:
+            # a notch N = N_n / N_d on the torque reference: T_M = N (num_u u - num_w ω_M) / F
+            N_n, N_d = self.notch.polynomials()
+            num_u, num_w, F = _mul(num_u, N_n), _mul(num_w, N_n), _mul(F, N_d)
+        return num_u, num_w, F
+
+    def open_loop_on(self, omega, plant_response) -> np.ndarray:
+        """The open speed loop with the plant replaced by a (measured) frequency response.
+
+        Parameters
+        ----------
+        omega : array_like
+            Frequencies (rad/s).
+        plant_response : array_like
+            The plant's complex T_M -> ω_M, P(jω), at ``omega``.
+
+        Returns
+        -------
+        numpy.ndarray
+            L(jω) = num_u (Kp s + KI) P / (s (F + num_w P)) at s = jω: "open_loop" of
+            :attr:`polynomials` with N_L/D_p replaced by P (the observer's loop closed on P).
+        """
+        s = 1j * np.asarray(omega, dtype=float)
+        P = np.asarray(plant_response, dtype=complex)
+        num_u, num_w, F = (np.polyval(p, s) for p in self._controller_polynomials())
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return num_u * (self.Kp * s + self.KI) * P / (s * (F + num_w * P))
 
     @property
     def sample_time(self) -> float:
