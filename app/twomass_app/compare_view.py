@@ -17,6 +17,7 @@ from .compute import OBSERVERS, PAPER
 from .controls import plain, refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
 from .guide import GuideView
+from .identify_view import bode_of, measured_margin_rows
 from .state import view_columns
 from .layout import (COLUMNS_CSS, FIRST_LAST_CSS, FLOW_CSS, FOCUS_CSS, PLOTS_FIRST_CSS, PRESENT_ORDER_CSS,
                      STICKY_CSS, TABS_WRAP_CSS, TOUCH_CSS, WRAP_CSS, touch)
@@ -45,7 +46,7 @@ class GainsView(pn.viewable.Viewer):
         super().__init__(**params)
         self.store, self.observer = store, observer
         self.pane = table_pane(name=f"gains_{observer}")
-        store.param.watch(lambda event: self._show(event.new), "results")
+        store.param.watch(lambda event: self._show(store.results), ["results", "measurement"])
         self._show(store.results)
 
     def _show(self, res) -> None:
@@ -55,9 +56,15 @@ class GainsView(pn.viewable.Viewer):
         if o not in res.gains:              # a notch the sampled controller cannot place
             self.pane.object = missing_html(o, res.missing.get(o, "not computed"))
             return
-        self.pane.object = gains_html(o, gains_rows(res.gains[o], res.metrics[o],
-                                                    res.metrics["pi"], res.verdict[o],
-                                                    res.notes[o]))
+        rows = gains_rows(res.gains[o], res.metrics[o], res.metrics["pi"], res.verdict[o],
+                          res.notes[o])
+        fit = self.store.measurement
+        if fit is not None and self.store.results_of_state() is res:
+            # next to the model's margins (after its last margin row)
+            at = max((k + 1 for k, r in enumerate(rows) if "margin" in r[0] or "Nyquist" in r[0]),
+                     default=len(rows))
+            rows[at:at] = measured_margin_rows(fit, self.store.state.scenario(o), o)
+        self.pane.object = gains_html(o, rows)
 
     def __panel__(self):
         return self.pane
@@ -239,6 +246,7 @@ class CompareView(pn.viewable.Viewer):
         for column in self.columns.values():
             column.tabs.param.watch(self._on_tab, "active")
         store.param.watch(self._on_results, "results")
+        store.param.watch(self._on_measurement, "measurement")
         store.state.param.watch(self._on_view, "view")
         store.state.param.watch(self._on_annotations, "annotations")
         store.state.param.watch(self._on_presentation, "presentation")
@@ -265,6 +273,18 @@ class CompareView(pn.viewable.Viewer):
                 self.player.update(self.store.results)
             for column in self.columns.values():
                 column.new_results()
+
+    def _on_measurement(self, *events) -> None:
+        """A measurement loaded or cleared (the Identify tab): every column's plant Bode plot
+        overlays it (its data is a few hundred points: sent to every column at once)."""
+        fit = self.store.measurement
+        data = {"w": [], "db": [], "deg": []}
+        if fit is not None:
+            b = bode_of(fit.measured)
+            data = {k: b[k] for k in data}
+        with pn.io.hold():
+            for column in self.columns.values():
+                column.figs.measured.data = dict(data)
 
     def _on_pin(self, *events) -> None:
         """A run pinned or unpinned: the time ranges fit both runs (or the current one)."""

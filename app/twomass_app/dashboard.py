@@ -22,6 +22,7 @@ Robustness map     :class:`.robustness_view.RobustnessView`
 Variants           :class:`.views.VariantsView`
 Theory             :func:`.theory.theory_panel`
 Export / import    :class:`.views.ExportView`
+Identify           :class:`.identify_view.IdentifyView` (a measurement in, a plant out)
 =================  ======================================================================
 """
 from __future__ import annotations
@@ -32,6 +33,7 @@ from bokeh.models import Spacer
 from . import theory
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
+from .identify_view import IdentifyView
 from .jobs import in_turns
 from .layout import FLOW_CSS, HEADER_CSS, PRESENT_CSS, drawer
 from .robustness_view import RobustnessView
@@ -42,7 +44,7 @@ from .views import (BusyView, ExportView, HistoryView, NoticeView, PageLink, Pre
 
 #: Widths (px) of the controls' drawer, open and folded (its title only).
 DRAWER_PX, DRAWER_FOLDED_PX = 330, 150
-MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import")
+MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import", "Identify")
 #: Name of the page's hidden mark model while the page is built, and once it is complete
 #: (tests and benchmarks wait for it: ``Bokeh.documents[0].get_model_by_name("page_built")``).
 BUILDING, BUILT = "page_building", "page_built"
@@ -124,7 +126,8 @@ class Dashboard(pn.viewable.Viewer):
             build = {"Robustness map": lambda: RobustnessView(self.store, self._load_cell),
                      "Variants": lambda: VariantsView(self.store),
                      "Theory": theory.theory_panel,
-                     "Export / import": lambda: ExportView(self.store)}[name]
+                     "Export / import": lambda: ExportView(self.store),
+                     "Identify": lambda: IdentifyView(self.store)}[name]
             self.views[name] = build()
         return self.views[name]
 

@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 import twomass as tm
+from twomass.measurement import MAX_BYTES
 
 from .compute import OBSERVERS, PAPER, Results, compute
 from .state import QUERY_KEYS, DashboardState, _format, parse_query, to_query
@@ -523,19 +524,24 @@ def export_buttons(get_state: Callable[[], DashboardState],
 #: never sent (Bokeh sends a file in one websocket message; above 20 MB the server closes the
 #: connection and the page is dead). The browser clears the box and reports the file's name
 #: and size in ``report`` (a ColumnDataSource) instead; the server says so in a notice.
+#: Largest file the browser sends, per file input (its ``accept``): parameter files, and the
+#: Identify tab's measurements (:data:`twomass.measurement.MAX_BYTES`).
+UPLOAD_LIMITS = {".json": MAX_JSON_BYTES, ".csv": MAX_BYTES}
+
 UPLOAD_GUARD_JS = """
 if (!window.__twomass_upload_guard) {
   window.__twomass_upload_guard = true;
   document.addEventListener('input', (ev) => {
     const el = ev.composedPath()[0];
-    if (!(el instanceof HTMLInputElement) || el.type !== 'file' || el.accept !== '.json') { return; }
+    if (!(el instanceof HTMLInputElement) || el.type !== 'file' || !(el.accept in limits)) { return; }
+    const limit = limits[el.accept];
     const big = Array.from(el.files || []).find((f) => f.size > limit);
     if (big === undefined) { return; }
     const root = el.getRootNode();
     // the change event that follows must not reach the widget (it would upload the file)
     root.addEventListener('change', (e) => { e.stopImmediatePropagation(); }, {capture: true, once: true});
     el.value = '';
-    report.data = {name: [String(big.name).slice(0, 200)], size: [big.size]};
+    report.data = {name: [String(big.name).slice(0, 200)], size: [big.size], accept: [el.accept]};
   }, true);
 }
 """
@@ -546,13 +552,16 @@ def refused_upload(data) -> str | None:
     as any client value is: None when ``data`` is not such a report."""
     try:
         (name,), (size,) = data["name"], data["size"]
-    except (KeyError, TypeError, ValueError):
+        (accept,) = data.get("accept", [".json"])
+    except (KeyError, TypeError, ValueError, AttributeError):
         return None
     if not isinstance(name, str) or isinstance(size, bool) or not isinstance(size, (int, float)) \
-            or not 0 < size < 1e15:
+            or not 0 < size < 1e15 or accept not in UPLOAD_LIMITS:
         return None
+    limit = UPLOAD_LIMITS[accept]
+    shown = f"{limit // 1024} kB" if limit < 1e6 else f"{limit / 1e6:g} MB"
     return (f"In the file {name[:80]!r}: the file is {size / 1e6:.1f} MB, more than "
-            f"{MAX_JSON_BYTES // 1024} kB; it was not sent and nothing changed")
+            f"{shown}; it was not sent and nothing changed")
 
 
 def import_widget(apply_values: Callable[[dict, list, str | None], None]):

@@ -164,6 +164,8 @@ class ObserverFigures:
                                         else {"i": [], "g": [], "gs": []})
                     for k in ("a_nominal", "a_real", "g_nominal", "g_real")}
         self.open_loop = ColumnDataSource(name=f"open_loop_{o}", data={})
+        # a loaded measurement of the plant (the Identify tab), over its "without observer"
+        self.measured = ColumnDataSource(name=f"measured_{o}", data={"w": [], "db": [], "deg": []})
         self.crossings = ColumnDataSource(name=f"crossings_{o}", data={
             "w": [], "db": [], "deg": [], "x": [], "y": [], "kind": []})
         self.levels = ColumnDataSource(name=f"phase_levels_{o}", data={"y": []})
@@ -319,6 +321,9 @@ class ObserverFigures:
               self._line(closed, self.freq, "w", "pi_load_db", "PI: T_L → ω_L", COLORS["bare"],
                          "dashdot", 1.5)]
         _hover(closed, rs, "ω", "w")
+        for f, y in ((mag, "db"), (phase, "deg")):
+            f.scatter("w", y, source=self.measured, size=3, color="black", alpha=0.6,
+                      legend_label="measured", name="measured")
         _pinned_line(mag, self.pinned_freq, "w", "obs_db")
         _pinned_line(closed, self.pinned_freq, "w", "ref_db")
         closed.xaxis.axis_label = "ω (rad/s)"

@@ -69,6 +69,9 @@ class Store(param.Parameterized):
     variants_for = param.Dict(default=None, allow_None=True)
     in_use = param.Dict(default={}, doc="""
         Values the designs use where the state leaves them to the design (slow_r, fast_H).""")
+    measurement = param.Parameter(default=None, doc="""
+        The loaded measurement's :class:`twomass.Identification` (None: none). The page's, not
+        the link's: "Use this plant" puts its parameters into the state.""")
     can_undo = param.Boolean(default=False, doc="An earlier state is in the history.")
     can_redo = param.Boolean(default=False, doc="An undone state can be redone.")
 
@@ -179,6 +182,17 @@ class Store(param.Parameterized):
         defaults = DashboardState()
         return self.apply(values if values is not None else
                           {k: getattr(defaults, k) for k in FIELDS}, source=source)
+
+    def set_measurement(self, fit) -> None:
+        """Load an identified measurement (a :class:`twomass.Identification`), or None to
+        clear it; the notices shown go (a new measurement is a new change)."""
+        import twomass as tm
+
+        if fit is not None and not isinstance(fit, tm.Identification):
+            raise TypeError(f"a measurement is a twomass.Identification, not {type(fit).__name__}")
+        with pn.io.hold():
+            self.say([])
+            self.measurement = fit
 
     def refuse(self, source: str, message: str) -> None:
         """A notice for a value that was not taken (refused at the websocket, or by a control)."""

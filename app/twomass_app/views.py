@@ -353,12 +353,13 @@ class UploadGuard:
 
     def __init__(self, store, doc=None):
         self.store = store
-        self.report = ColumnDataSource(name="upload_refused", data={"name": [], "size": []})
+        self.report = ColumnDataSource(name="upload_refused",
+                                       data={"name": [], "size": [], "accept": []})
         self.report.on_change("data", self._refused)
         if doc is not None:
             doc.js_on_event("document_ready", CustomJS(
                 code=exports.UPLOAD_GUARD_JS,
-                args={"report": self.report, "limit": exports.MAX_JSON_BYTES}))
+                args={"report": self.report, "limits": exports.UPLOAD_LIMITS}))
 
     def _refused(self, attr, old, new) -> None:
         notice = exports.refused_upload(new)
