@@ -11,6 +11,7 @@ table gives the margins on it (:func:`measured_margin_rows`).
 from __future__ import annotations
 
 import html
+import logging
 import math
 
 import numpy as np
@@ -24,6 +25,7 @@ from twomass.identification import PARAMETERS
 from .compat import guard_client_changes
 from .controls import refusal
 from .figures import COLORS, _fig, _legend
+from .jobs import Latest
 from .layout import WRAP_CSS, touch
 from .tables import table_html, table_pane
 
@@ -35,6 +37,7 @@ TORQUE_FIELDS = ("disturbance_step", "torque_limit")
 DAMPING_FIELDS = ("friction_M", "friction_L")
 UNITS = {"J_M": "kg m²", "J_L": "kg m²", "K_s": "N m/rad", "c_s": "N m s/rad", "delay": "ms"}
 NO_EXAMPLE = "(an example measurement)"
+log = logging.getLogger("twomass.app")
 
 
 def _round(v: float) -> float:
@@ -116,7 +119,7 @@ class IdentifyView(pn.viewable.Viewer):
         self.example = touch(pn.widgets.Select(
             label="Example measurement", options=[NO_EXAMPLE, *EXAMPLES], value=NO_EXAMPLE,
             width=260))
-        self.use = touch(pn.widgets.Button(label="Use this plant", button_type="primary",
+        self.use = touch(pn.widgets.Button(label="Use this plant", color="primary",
                                            disabled=True, width=150))
         self.clear = touch(pn.widgets.Button(label="Clear measurement", disabled=True, width=160))
         for w, label in ((self.upload, "The measurement file"),
@@ -135,7 +138,8 @@ class IdentifyView(pn.viewable.Viewer):
         self.fitted = ColumnDataSource(name="identify_fitted",
                                        data={"f": [], "w": [], "db": [], "deg": []})
         self.mag, self.phase = self._figures()
-        self.said = ""
+        self.said, self.reading = "", ""
+        self.jobs = Latest(store.jobs.doc)      # the page's identifications, one at a time
         store.param.watch(lambda event: self._show(), "measurement")
         self._show()
 
@@ -157,17 +161,31 @@ class IdentifyView(pn.viewable.Viewer):
         if name in EXAMPLES:
             self.load(example_path(name), name)
 
-    def load(self, data, name: str) -> bool:
-        """Read and fit a measurement (bytes or a path); a notice naming the file if it cannot
+    def load(self, data, name: str) -> None:
+        """Read and fit a measurement (bytes or a path) off the event loop (a 2 MB file takes
+        ~0.5 s; one at a time per page, the newest wins); a notice naming the file if it cannot
         be used, and the measurement before it stays."""
-        try:
-            fit = tm.identify(tm.read_measurement(data, name=name))
-        except ValueError as exc:
-            self.store.refuse(f"In the file {name[:80]!r}", f"{exc}; nothing changed")
-            return False
+        def work():
+            try:
+                return tm.identify(tm.read_measurement(data, name=name))
+            except ValueError as exc:
+                return exc
+
+        self.reading = name
+        self._show_status()
+        self.jobs.submit(work, lambda out, error: self._loaded(name, out, error))
+
+    def _loaded(self, name: str, out, error) -> None:
+        self.reading = ""
+        if error is not None:                   # a defect, not an input: say so, keep the rest
+            log.error("identification failed", exc_info=error)
+            out = ValueError(f"the fit failed ({type(error).__name__}); please report this")
+        if isinstance(out, ValueError):
+            self.store.refuse(f"In the file {name[:80]!r}", f"{out}; nothing changed")
+            self._show_status()
+            return
         self.said = ""
-        self.store.set_measurement(fit)
-        return True
+        self.store.set_measurement(out)
 
     def use_plant(self) -> None:
         """Make the identified plant the page's (a click the disabled button should not send
@@ -218,7 +236,9 @@ class IdentifyView(pn.viewable.Viewer):
 
     def _show_status(self) -> None:
         fit = self.store.measurement
-        if fit is None:
+        if self.reading:
+            text = f"Reading and fitting {html.escape(self.reading[:80])} …"
+        elif fit is None:
             text = ("No measurement loaded. Upload a CSV (a frequency response: frequency_hz, "
                     "magnitude_db, phase_deg and optionally coherence; or a time trace: t, T_M, "
                     "omega_M), or pick an example.")
