@@ -98,7 +98,8 @@ def main() -> None:
     tm.identify(measurement(PLANTS["R0 = 1 (paper)"], 0)[0])        # imports, first call
     rows = run(args.seeds)
     print(table(rows, args.markdown))
-    ok = all(min(r["within"].values()) >= 0.9 * r["seeds"] and min(r["inside"].values()) >= 0.9 * r["seeds"]
+    ok = all(min(r["within"].values()) >= 0.9 * r["seeds"]
+             and min(r["inside"].values()) >= 0.9 * r["seeds"]
              and r["t_fit"].max() <= 1.0 for r in rows)
     print(f"\nissue 16 target (within 2 % and the truth inside the 95 % interval in "
           f">= 90 %, <= 1 s per fit): {'met' if ok else 'NOT met'}")

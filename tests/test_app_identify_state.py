@@ -33,7 +33,8 @@ def _view(d):
 
 def test_use_this_plant_keeps_the_experiment_in_the_plants_time_unit():
     """From the paper's plant (J = K_s = 1: time unit 1 s) to J = 4, K_s = 100 (time unit
-    √(4/100) = 0.2 s): times × 0.2, torques × √(4·100)/1 = 20, frictions × 20·0.2 = 4."""
+    √(4/100) = 0.2 s): times and the backlash (an angle at the same speeds) × 0.2, torques
+    × √(4·100)/1 = 20, frictions × 20·0.2 = 4."""
     w = 5.0 * np.logspace(-1, 1, 100)
     g = model_response(w, 1.0, 3.0, 100.0, 0.5)
     fit = tm.identify({"frequency_rad_s": w, "magnitude_abs": abs(g),
@@ -48,6 +49,7 @@ def test_use_this_plant_keeps_the_experiment_in_the_plants_time_unit():
     assert changes["t_end"] == pytest.approx(50 * 0.2, rel=1e-3)
     assert changes["disturbance_time"] == pytest.approx(25 * 0.2, rel=1e-3)
     assert changes["sample_time"] == pytest.approx(0.05 * 0.2, rel=1e-3)
+    assert changes["backlash"] == pytest.approx(0.01 * 0.2, rel=1e-3)
     assert changes["torque_limit"] == pytest.approx(1.2 * 20, rel=1e-3)
     assert changes["disturbance_step"] == pytest.approx(0.5 * 20, rel=1e-3)
     assert changes["friction_M"] == pytest.approx(0.01 * 4, rel=1e-3)

@@ -13,7 +13,8 @@ true plant. What each adds to the model of :mod:`twomass.identify`:
 ``trace_mill.csv``
     The same stand without its second mode, as a time trace: 16 s at 500 Hz of a PRBS torque
     (±20 N m, 4 ms bits) on top of a weak proportional speed loop, the torque applied one
-    sample late (the file logs the torque reference), ω_M recorded with white noise (0.05 rad/s RMS). Read through Welch's method
+    sample late (the file logs the torque reference), ω_M recorded with white noise
+    (0.05 rad/s RMS). Read through Welch's method
     its delay is about 3 ms: the sample of delay (2 ms) plus half a sample of the torque's hold.
 ``frf_paper.csv``
     The paper's normalized plant (J_M + J_L = 1, K_s = 1, R0 = 2; eqs. 1-2) with c_s = 0.01,
@@ -65,7 +66,23 @@ EXAMPLES = {
 
 
 def example_path(name: str) -> Path:
-    """The path of a shipped example (one of :data:`EXAMPLES`)."""
+    """The path of a shipped example.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`EXAMPLES` (a file name).
+
+    Returns
+    -------
+    pathlib.Path
+        In the installed package's ``data`` directory.
+
+    Raises
+    ------
+    ValueError
+        For a name that is not an example.
+    """
     if name not in EXAMPLES:
         raise ValueError(f"no example {name!r}; there are {', '.join(sorted(EXAMPLES))}")
     return _DATA / name
@@ -160,12 +177,34 @@ _MAKERS = {"frf_mill.csv": _mill_frf, "trace_mill.csv": _mill_trace,
 
 
 def example_text(name: str) -> str:
-    """What :func:`write_examples` writes for one example."""
+    """What :func:`write_examples` writes for one example.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`EXAMPLES`.
+
+    Returns
+    -------
+    str
+        The file's text (the same on every run: fixed seeds).
+    """
     return "\n".join(_MAKERS[name]()) + "\n"
 
 
 def write_examples(directory) -> list[Path]:
-    """Write every example into ``directory``; returns their paths."""
+    """Write every example into a directory.
+
+    Parameters
+    ----------
+    directory : str or os.PathLike
+        Made if missing.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     paths = []

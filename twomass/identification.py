@@ -211,21 +211,39 @@ class Identification:
         return float(w[0]), float(w[-1])
 
     def fitted_frd(self):
-        """The fitted model at the measured frequencies, a python-control FRD (rad/s)."""
+        """The fitted model at the measured frequencies.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+            Frequencies in rad/s.
+        """
         import control
 
         return control.frd(self.fitted, self.measured.omega)
 
     def scenario_fields(self) -> dict:
-        """The :class:`twomass.Scenario` fields of this plant: ``J_total``, ``K_s``,
-        ``inertia_ratio`` (R0 = J_L/J_M, eq. 5) and ``shaft_damping``."""
+        """The :class:`twomass.Scenario` fields of this plant.
+
+        Returns
+        -------
+        dict
+            ``J_total``, ``K_s``, ``inertia_ratio`` (R0 = J_L/J_M, eq. 5) and
+            ``shaft_damping``.
+        """
         p = self.plant
         return {"J_total": p.J_total, "K_s": p.K_s, "inertia_ratio": p.inertia_ratio,
                 "shaft_damping": p.c_s}
 
     def to_dict(self) -> dict:
-        """The parameters, ``ci`` (name -> [low, high]), ``nrmse_db`` and the fitted band
-        (Hz): what ``twomass identify --json`` prints."""
+        """What ``twomass identify --json`` prints.
+
+        Returns
+        -------
+        dict
+            The parameters, ``ci`` (name -> [low, high]), ``nrmse_db``, ``omega_a`` and
+            ``omega_r`` (rad/s), ``band_hz`` (the fitted band) and ``points`` (fitted).
+        """
         out = {k: float(v) for k, v in self.values.items()}
         out["ci"] = {k: [float(lo), float(hi)] for k, (lo, hi) in self.ci.items()}
         out["nrmse_db"] = float(self.nrmse_db)

@@ -139,13 +139,26 @@ class FrequencyResponse:
         return np.sqrt(g / (1.0 - g))
 
     def frd(self):
-        """The response as a python-control ``FrequencyResponseData`` (rad/s)."""
+        """The response as python-control data.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+            Frequencies in rad/s.
+        """
         import control
 
         return control.frd(self.response, self.omega)
 
     def to_csv(self) -> str:
-        """The response as a frequency-response CSV (:func:`read_measurement` reads it back)."""
+        """The response as a frequency-response CSV.
+
+        Returns
+        -------
+        str
+            ``frequency_hz, magnitude_db, phase_deg`` (and ``coherence``), 10 digits:
+            :func:`read_measurement` reads it back.
+        """
         cols = ["frequency_hz", "magnitude_db", "phase_deg"]
         phase = np.degrees(np.unwrap(np.angle(self.response)))
         rows = [self.omega / (2 * math.pi), 20 * np.log10(np.abs(self.response)), phase]

@@ -38,6 +38,14 @@ ROWS = {
                    "bound (Nyquist criterion, Stability tab).",
     "phase margin": "180° plus the phase of the open loop L where |L| = 1, degrees "
                     "(Stability tab, ○).",
+    "gain margin, measured plant": "The gain margin of this column's controller with the "
+                                   "plant replaced by the loaded measurement (Identify tab): "
+                                   "crossings of ∠L = −180° found on the measured "
+                                   "frequencies, interpolated in log ω; none outside them.",
+    "phase margin, measured plant": "The phase margin of this column's controller on the "
+                                    "loaded measurement (Identify tab): |L| = 1 found on the "
+                                    "measured frequencies. A delay in the measurement shows "
+                                    "here and not in the model's margin.",
     "open-loop unstable poles": "P: poles of the open loop L in the right half plane; N: "
                                 "its Nyquist plot's counter-clockwise turns round −1. "
                                 "Stable exactly when N = P.",

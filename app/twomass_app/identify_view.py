@@ -31,8 +31,9 @@ from .tables import table_html, table_pane
 
 #: The fields "Use this plant" sets from the identification (the rest are rescaled or zeroed).
 PLANT_FIELDS = ("J_total", "K_s", "inertia_ratio", "shaft_damping")
-#: Fields in seconds and in N m (or N m s/rad) that follow the plant's scales.
-TIME_FIELDS = ("t_end", "disturbance_time", "sample_time")
+#: Fields in seconds, rad (an angle at the same speeds), N m and N m s/rad that follow the
+#: plant's scales.
+TIME_FIELDS = ("t_end", "disturbance_time", "sample_time", "backlash")
 TORQUE_FIELDS = ("disturbance_step", "torque_limit")
 DAMPING_FIELDS = ("friction_M", "friction_L")
 UNITS = {"J_M": "kg m²", "J_L": "kg m²", "K_s": "N m/rad", "c_s": "N m s/rad", "delay": "ms"}
@@ -49,9 +50,11 @@ def plant_changes(fit: tm.Identification, fields: dict) -> tuple[dict, str]:
 
     The plant fields (:data:`PLANT_FIELDS`) become the identified ones and the model errors 0
     (the measurement is the real machine). The experiment keeps its shape on the new plant:
-    times scale with the plant's time unit √(J/K_s), torques with J·ω·√(K_s/J) = √(J K_s) (a
-    speed step accelerates the same normalized way), frictions (torque per speed) with the
-    torque's factor times the time's. Values are rounded to 4 significant digits (short links).
+    times scale with the plant's time unit √(J/K_s), and so do angles (the backlash) at the
+    same speeds; torques scale with J·ω·√(K_s/J) = √(J K_s) (a speed step accelerates the same
+    normalized way, and the shaft's twist T/K_s keeps its ratio to the backlash), frictions
+    (torque per speed) with the torque's factor times the time's. Values are rounded to 4
+    significant digits (short links).
 
     Parameters
     ----------
@@ -74,8 +77,9 @@ def plant_changes(fit: tm.Identification, fields: dict) -> tuple[dict, str]:
                 changes[name] = _round(v * k)
     said = (f"The page's plant is now the identified one (J_total = {changes['J_total']:g} kg m², "
             f"K_s = {changes['K_s']:g} N m/rad, R0 = {changes['inertia_ratio']:g}, "
-            f"c_s = {changes['shaft_damping']:g} N m s/rad), with no model error; times were "
-            f"scaled by {k_time:.4g} and torques by {k_torque:.4g} to its time unit √(J/K_s).")
+            f"c_s = {changes['shaft_damping']:g} N m s/rad), with no model error; times and "
+            f"the backlash scaled by {k_time:.4g} and torques by {k_torque:.4g} to its time "
+            f"unit √(J/K_s).")
     return changes, said
 
 
@@ -89,7 +93,8 @@ def measured_margin_rows(fit: tm.Identification, scenario: tm.Scenario, observer
     f = fit.measured.omega / (2 * math.pi)
     where = f"on the measurement ({f[0]:.3g}-{f[-1]:.3g} Hz" + (
         ", continuous controller)" if sampled else ")")
-    gm = "∞" if math.isinf(m.gain_margin) else f"{m.gain_margin:.4g} ({20 * math.log10(m.gain_margin):.3g} dB)"
+    gm = ("∞" if math.isinf(m.gain_margin) else
+          f"{m.gain_margin:.4g} ({20 * math.log10(m.gain_margin):.3g} dB)")
     pm = "∞" if math.isinf(m.phase_margin) else f"{m.phase_margin:.4g}°"
     w_gm = "" if math.isnan(m.omega_gain) else f"at ω = {m.omega_gain:.4g} rad/s; "
     w_pm = "" if math.isnan(m.omega_phase) else f"at ω = {m.omega_phase:.4g} rad/s; "
