@@ -128,3 +128,37 @@ def test_a_bad_upload_names_its_line_and_changes_nothing(page):
     assert wait_until(lambda: "gain margin, measured plant" not in _table(page, "gains-fast")
                       and "gain margin" in _table(page, "gains-fast"), TIMEOUT_S)
     assert page.errors == []
+
+
+_WIDEST = r"""() => {
+  const all = [];
+  (function walk(root) {
+    for (const el of root.querySelectorAll('*')) {
+      all.push(el);
+      if (el.shadowRoot) walk(el.shadowRoot);
+    }
+  })(document);
+  const box = sel => all.filter(sel).map(el => el.getBoundingClientRect())
+    .filter(r => r.width > 0).map(r => [r.left, r.right]);
+  return {page: document.documentElement.scrollWidth, width: window.innerWidth,
+          table: box(el => el.tagName === 'TABLE' && el.dataset.table === 'identify'),
+          canvas: box(el => el.tagName === 'CANVAS'),
+          buttons: box(el => el.tagName === 'BUTTON' && /Use this plant|Clear measurement/
+                                                        .test(el.textContent))};
+}"""
+
+
+def test_on_a_phone_the_tab_fits_the_screen(new_page):
+    """390 x 844: the upload, the example, the buttons, the table and the plots wrap inside the
+    screen (the row of four controls once made the page 570 px wide)."""
+    page = new_page({"width": 390, "height": 844})
+    _open(page)
+    _tab(page, "Identify")
+    page.locator("select:has(option:text-is('frf_mill.csv'))").select_option(label=EXAMPLE)
+    assert wait_until(lambda: _table(page, "identify"), TIMEOUT_S)
+    shown = page.evaluate(_WIDEST)
+    assert shown["page"] <= shown["width"], shown["page"]
+    assert shown["table"] and shown["canvas"] and len(shown["buttons"]) == 2, shown
+    for left, right in shown["table"] + shown["canvas"] + shown["buttons"]:
+        assert left >= 0 and right <= shown["width"] + 0.5, (left, right)
+    assert page.errors == []

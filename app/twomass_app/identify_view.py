@@ -26,7 +26,7 @@ from .compat import guard_client_changes
 from .controls import refusal
 from .figures import COLORS, _fig, _legend
 from .jobs import Latest
-from .layout import WRAP_CSS, touch
+from .layout import touch
 from .tables import table_html, table_pane
 
 #: The fields "Use this plant" sets from the identification (the rest are rescaled or zeroed).
@@ -282,8 +282,8 @@ class IdentifyView(pn.viewable.Viewer):
             f"Files up to {tm.measurement.MAX_BYTES / 1e6:g} MB.", sizing_mode="stretch_width")
         return pn.Column(
             intro,
-            pn.Row(self.upload, self.example,
-                   self.use, self.clear, stylesheets=[WRAP_CSS], sizing_mode="stretch_width"),
+            pn.FlexBox(self.upload, self.example, self.use, self.clear, flex_wrap="wrap",
+                       align_items="flex-end", sizing_mode="stretch_width"),
             self.status, self.table,
             pn.pane.Bokeh(self.mag, sizing_mode="stretch_width"),
             pn.pane.Bokeh(self.phase, sizing_mode="stretch_width"),
