@@ -481,7 +481,11 @@ def test_keyboard_shim_finds_bokehs_dom_and_sets_what_it_should(compat, app_serv
         assert d["handles"] >= 12 and d["titled"] == d["handles"]
         assert d["checkboxes"] >= 3 and d["checkbox_texts"] == d["checkboxes"]
         assert d["spins"] >= 20 and d["canvases"] >= 4 and d["cards"] >= 3
-        assert d["tab_roles"] == 15 and d["named_handles"] == d["handles"]
+        from twomass_app.compare_view import SUB_TABS
+        from twomass_app.dashboard import MAIN_TABS
+        # every tab header: the main tabs and the two columns' sub-tabs
+        assert d["tab_roles"] == len(MAIN_TABS) + 2 * len(SUB_TABS)
+        assert d["named_handles"] == d["handles"]
         assert d["named_boxes"] == d["checkboxes"] and d["quiet_spins"] == d["spins"]
     finally:
         page.close()

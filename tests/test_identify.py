@@ -283,6 +283,12 @@ BAD = {
     "coherence out of range": (_file([r + ",1.5" for r in ROWS], HEADER + ",coherence"),
                                FIRST, "coherence", "not in [0, 1]"),
     "too large": (b"# " + b"x" * MAX_BYTES + b"\n" + _file(ROWS), None, None, "MB"),
+    # a parameter file of 100 kB sent as a measurement (the fuzz's case): its header cell of
+    # 100,000 spaces took 75 s in a backtracking regular expression
+    "long line": (_file(ROWS[:30] + ["1," * 100_000] + ROWS[30:]), FIRST + 30, None,
+                  "a line of 200000 characters"),
+    "long header cell": (b'{"t_end": 50' + b" " * 100_000 + b"}", 1, None,
+                         "a column name of 100013 characters"),
 }
 
 

@@ -64,7 +64,8 @@ _SHOWN = {"frequency": "frequency_hz", "magnitude": "magnitude_db", "phase": "ph
           "coherence": "coherence", "t": "t", "t_m": "T_M", "omega_m": "omega_M"}
 _UNIT_ALIASES = {"rad/s": "rad_s", "n m": "nm", "n·m": "nm", "n*m": "nm", "1/min": "rpm",
                  "": ""}
-_BRACKET = re.compile(r"^(.*?)\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
+#: Longest column name and longest data line read (characters).
+_MAX_NAME, _MAX_LINE = 60, 1000
 _KINDS_TEXT = ("a frequency response has the columns frequency_hz, magnitude_db, phase_deg "
                "(and optionally coherence); a time trace has t, T_M, omega_M")
 #: Uniform sampling of a trace: every step within this fraction of the median step.
@@ -191,9 +192,14 @@ def _check_response(w, h, coherence) -> None:
 def _column_key(raw: str, line: int):
     """(column, SI factor or None for dB) of a header name, or a MeasurementError."""
     text = raw.strip().lower()
-    m = _BRACKET.match(text)
-    if m:
-        base, unit = m.group(1).strip(), m.group(2).strip()
+    if len(text) > _MAX_NAME:
+        raise MeasurementError(f"a column name of {len(text)} characters (at most {_MAX_NAME})",
+                               line)
+    # "name [unit]" or "name (unit)": the last bracket pair at the end (no regular expression:
+    # a long name could make one backtrack)
+    k = max(text.rfind("["), text.rfind("(")) if text.endswith(("]", ")")) else -1
+    if k > 0:
+        base, unit = text[:k].strip(), text[k + 1:-1].strip()
         unit = _UNIT_ALIASES.get(unit, unit.replace("/", "_").replace(" ", ""))
         candidates = [(base, unit)]
     else:
@@ -255,9 +261,18 @@ def _table(text: str) -> tuple[str, dict, list[tuple[int, list[str]]], list[str]
     body = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
     if not body:
         raise MeasurementError("the file is empty: " + _KINDS_TEXT)
+    for i, ln in body[1:]:
+        if len(ln) > _MAX_LINE:
+            raise MeasurementError(f"a line of {len(ln)} characters (at most {_MAX_LINE}): "
+                                   "not a row of numbers", i)
     header_line, header_text = body[0]
     delimiter = ";" if header_text.count(";") > header_text.count(",") else ","
     header = next(csv.reader([header_text], delimiter=delimiter))
+    for raw in header:
+        if len(raw.strip()) > _MAX_NAME:
+            raise MeasurementError(f"a column name of {len(raw.strip())} characters (at most "
+                                   f"{_MAX_NAME}): not a measurement CSV; " + _KINDS_TEXT,
+                                   header_line)
     known = []
     for raw in header:
         try:

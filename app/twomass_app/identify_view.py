@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource
+from bokeh.models import CDSView, ColumnDataSource, GroupFilter
 
 import twomass as tm
 from twomass.examples import EXAMPLES, example_path
@@ -119,18 +119,20 @@ class IdentifyView(pn.viewable.Viewer):
     def __init__(self, store, **params):
         super().__init__(**params)
         self.store = store
+        # two to a line, each at least 150 px (a phone's 390 px hold both; Bokeh gives a row
+        # of fixed-width items their sum as its least width, which widened the page to 570 px)
+        narrow = dict(sizing_mode="stretch_width", min_width=150, max_width=400)
         self.upload = touch(pn.widgets.FileInput(accept=".csv", multiple=False,
-                                                 label="Measurement (.csv)"))
+                                                 label="Measurement (.csv)", **narrow))
         self.example = touch(pn.widgets.Select(
             label="Example measurement", options=[NO_EXAMPLE, *EXAMPLES], value=NO_EXAMPLE,
-            width=260))
+            **narrow))
         self.use = touch(pn.widgets.Button(label="Use this plant", color="primary",
                                            disabled=True, width=150))
         self.clear = touch(pn.widgets.Button(label="Clear measurement", disabled=True, width=160))
-        for w, label in ((self.upload, "The measurement file"),
-                         (self.example, "Example measurement")):
-            guard_client_changes(w, lambda prop, raw, label=label: store.refuse(
-                label, refusal(prop, raw, "is not one of the examples")))
+        guard_client_changes(self.example, lambda prop, raw, *why: store.refuse(
+            "Example measurement", refusal(prop, raw, "is not one of the examples")))
+        guard_client_changes(self.upload, self._refused)
         self.upload.param.watch(self._on_upload, "value")
         self.example.param.watch(self._on_example, "value")
         self.use.on_click(lambda event: self.use_plant())
@@ -139,7 +141,7 @@ class IdentifyView(pn.viewable.Viewer):
                                    margin=(0, 10))
         self.table = table_pane(name="identify_table")
         self.measured = ColumnDataSource(name="identify_measured",
-                                         data={"f": [], "w": [], "db": [], "deg": [], "used": []})
+                                         data={"f": [], "w": [], "db": [], "deg": [], "fit": []})
         self.fitted = ColumnDataSource(name="identify_fitted",
                                        data={"f": [], "w": [], "db": [], "deg": []})
         self.mag, self.phase = self._figures()
@@ -158,6 +160,15 @@ class IdentifyView(pn.viewable.Viewer):
             if isinstance(data, list):      # multiple=True set by someone: the first file
                 data = data[0] if data else b""
             self.load(b"" if data is None else data, name)
+        finally:
+            self.upload.clear()
+
+    def _refused(self, prop, raw, *why) -> None:
+        """A tampered upload (not base64, a foreign property): a notice, and the input cleared
+        so that the next file is read again."""
+        try:
+            self.store.refuse("In the file", f"the upload could not be read ({prop}); nothing "
+                                             "changed")
         finally:
             self.upload.clear()
 
@@ -207,16 +218,18 @@ class IdentifyView(pn.viewable.Viewer):
     # -- what the tab shows ------------------------------------------------------------------
     def _figures(self):
         mag = _fig("Measured and fitted T_M → ω_M (dB)", x_axis_type="log", height=260)
-        used = {"x": "f", "y": "db", "source": self.measured}
-        mag.scatter(**used, size=4, color=COLORS["bare"], legend_label="measured",
-                    name="measured")
-        mag.line("f", "db", source=self.fitted, color=COLORS["fast"], line_width=2,
-                 legend_label="fitted model", name="fitted")
         phase = _fig("phase (deg)", x_axis_type="log", height=200, x_range=mag.x_range)
-        phase.scatter("f", "deg", source=self.measured, size=4, color=COLORS["bare"],
-                      legend_label="measured")
-        phase.line("f", "deg", source=self.fitted, color=COLORS["fast"], line_width=2,
-                   legend_label="fitted model")
+        for f, y in ((mag, "db"), (phase, "deg")):
+            # filled: the points fitted; hollow: those left out (beyond the first mode's band)
+            for group, fill, label in (("fitted", 1.0, "measured, fitted"),
+                                       ("left out", 0.0, "measured, left out of the fit")):
+                f.scatter("f", y, source=self.measured, size=4, color=COLORS["bare"],
+                          fill_alpha=fill, legend_label=label, name=f"measured {group}",
+                          view=CDSView(filter=GroupFilter(column_name="fit", group=group)))
+            f.line("f", y, source=self.fitted, color=COLORS["fast"], line_width=2,
+                   legend_label="fitted model", name="fitted")
+        # where the curves are not: below the falling magnitude, above the phase's -90°
+        mag.legend.location, phase.legend.location = "bottom_left", "top_left"
         for f in (mag, phase):
             f.xaxis.axis_label = "frequency (Hz)"
             _legend(f)
@@ -234,7 +247,7 @@ class IdentifyView(pn.viewable.Viewer):
                 self.table.object = ""
             else:
                 m = bode_of(fit.measured)
-                self.measured.data = {**m, "used": fit.used.astype(int)}
+                self.measured.data = {**m, "fit": np.where(fit.used, "fitted", "left out")}
                 self.fitted.data = bode_of(fit.measured, fit.fitted)
                 self.table.object = self._table(fit)
             self._show_status()
@@ -282,8 +295,8 @@ class IdentifyView(pn.viewable.Viewer):
             f"Files up to {tm.measurement.MAX_BYTES / 1e6:g} MB.", sizing_mode="stretch_width")
         return pn.Column(
             intro,
-            pn.FlexBox(self.upload, self.example, self.use, self.clear, flex_wrap="wrap",
-                       align_items="flex-end", sizing_mode="stretch_width"),
+            pn.Row(self.upload, self.example, sizing_mode="stretch_width"),
+            pn.Row(self.use, self.clear),
             self.status, self.table,
             pn.pane.Bokeh(self.mag, sizing_mode="stretch_width"),
             pn.pane.Bokeh(self.phase, sizing_mode="stretch_width"),
