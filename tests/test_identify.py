@@ -98,6 +98,17 @@ def test_noisy_responses_meet_the_accuracy_and_the_intervals_hold_the_truth():
     assert min(inside.values()) >= 17, inside
 
 
+def test_arrays_in_are_the_file_in():
+    """identify((omega, response)) is identify of the same response written as a CSV."""
+    fr = read_measurement(example_path("frf_paper.csv"))
+    a = identify((fr.omega, fr.response))
+    b = identify(example_path("frf_paper.csv"))
+    for name in ("J_M", "J_L", "K_s", "c_s"):
+        assert a.values[name] == pytest.approx(b.values[name], rel=1e-12)
+    with pytest.raises(MeasurementError, match="one length"):
+        identify((fr.omega, fr.response[:-1]))
+
+
 def test_fit_without_delay_leaves_it_zero():
     p = PLANTS[0]
     fit = identify(_noisy(p, 0.0, 3), delay=False)

@@ -259,9 +259,11 @@ def identify(source, *, delay: bool = True, band=None) -> Identification:
 
     Parameters
     ----------
-    source : FrequencyResponse, str, os.PathLike, bytes or mapping
-        A measurement, or anything :func:`twomass.measurement.read_measurement` reads (a
-        frequency-response or time-trace CSV, or its columns as arrays).
+    source : FrequencyResponse, tuple, str, os.PathLike, bytes or mapping
+        A measurement; arrays ``(omega, response)`` or ``(omega, response, coherence)``
+        (rad/s, complex (rad/s)/(N m), γ²); or anything
+        :func:`twomass.measurement.read_measurement` reads (a frequency-response or
+        time-trace CSV, or its columns as arrays).
     delay : bool, optional
         Fit a pure delay τ (default); False fixes τ = 0.
     band : (float, float), optional
@@ -292,6 +294,8 @@ def identify(source, *, delay: bool = True, band=None) -> Identification:
     from scipy.optimize import least_squares
     from scipy.stats import t as student_t
 
+    if isinstance(source, tuple) and len(source) in (2, 3):
+        source = FrequencyResponse(*source)
     fr = source if isinstance(source, FrequencyResponse) else read_measurement(source)
     i_a, i_r, end = _first_mode(fr)
     used = np.arange(len(fr)) < end
