@@ -10,7 +10,7 @@ import math
 
 import pytest
 from conftest import TIMEOUT_S, wait_until
-from test_app_screen import (_open, _read, _tab, _url, _wait_url, assert_screen_matches,
+from test_app_screen import (ALL_ELEMENTS_JS, _open, _read, _tab, _url, _wait_url, assert_screen_matches,
                              numbers_differ, url_state)
 
 import twomass as tm
@@ -130,15 +130,7 @@ def test_a_bad_upload_names_its_line_and_changes_nothing(page):
     assert page.errors == []
 
 
-_WIDEST = r"""() => {
-  const all = [];
-  (function walk(root) {
-    for (const el of root.querySelectorAll('*')) {
-      all.push(el);
-      if (el.shadowRoot) walk(el.shadowRoot);
-    }
-  })(document);
-  const box = sel => all.filter(sel).map(el => el.getBoundingClientRect())
+_WIDEST = r"""() => {""" + ALL_ELEMENTS_JS + r"""  const box = sel => all.filter(sel).map(el => el.getBoundingClientRect())
     .filter(r => r.width > 0).map(r => [r.left, r.right]);
   return {page: document.documentElement.scrollWidth, width: window.innerWidth,
           table: box(el => el.tagName === 'TABLE' && el.dataset.table === 'identify'),

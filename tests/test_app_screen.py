@@ -32,8 +32,8 @@ pytestmark = [pytest.mark.browser,
 
 
 # -- reading the page ---------------------------------------------------------------------
-#: Every element of the page, shadow roots included, as {kind, ...} records a test can check.
-_READ = r"""() => {
+#: JavaScript: ``all``, every element of the page, shadow roots included.
+ALL_ELEMENTS_JS = r"""
   const all = [];
   (function walk(root) {
     for (const el of root.querySelectorAll('*')) {
@@ -41,7 +41,10 @@ _READ = r"""() => {
       if (el.shadowRoot) walk(el.shadowRoot);
     }
   })(document);
-  const text = el => (el.textContent || '').replace(/\s+/g, ' ').trim();
+"""
+
+#: Every element of the page, shadow roots included, as {kind, ...} records a test can check.
+_READ = r"""() => {""" + ALL_ELEMENTS_JS + r"""  const text = el => (el.textContent || '').replace(/\s+/g, ' ').trim();
   const tables = {};
   for (const el of all) {
     if (el.tagName === 'TABLE' && el.dataset.table) {
