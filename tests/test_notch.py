@@ -729,7 +729,7 @@ def dead_zone_torque(Ks, c, bl, th, dth):
 
 
 def nonlinear_reference(s: Scenario, t_eval):
-    """Plain-Python model of the notch loop, DOP853 (rtol 1e-12) split at the load step.
+    """Plain-Python model of the notch loop, DOP853 (rtol 1e-13) split at the load step.
 
     States ω_M, ω_L, θ, x_I, z, n1, n2:  T_ref = u (PI or I-P), T_cmd = N(s) T_ref (the
     notch before the limiter), T_M = sat(T_cmd), x_I' = e + (T_M - T_cmd)/Kp with
@@ -765,7 +765,7 @@ def nonlinear_reference(s: Scenario, t_eval):
                        (s.disturbance_time, s.t_end, s.disturbance_step)):
         if t1 <= t0:
             continue
-        sol = solve_ivp(rhs, (t0, t1), x, method="DOP853", rtol=1e-12, atol=1e-13,
+        sol = solve_ivp(rhs, (t0, t1), x, method="DOP853", rtol=1e-13, atol=1e-14,
                         dense_output=True, args=(TL,))
         assert sol.success, sol.message
         m = (t_eval >= t0) & (t_eval <= t1)
@@ -791,13 +791,14 @@ def check_nonlinear(s, n_points):
     r = simulate(s, n_points=n_points)
     assert r.diverged_at == math.inf
     want = nonlinear_reference(s, r.t)
-    # the kernel integrates exactly between located switches, DOP853 to rtol 1e-12 (its
+    # the kernel integrates exactly between located switches, DOP853 to rtol 1e-13 (its
     # error control steps down at the kinks of sat and the dead zone): the bound 1e-5 of
-    # tests/test_simulate_accuracy.py, and for the speeds a regression guard 1e-8 (measured
-    # <= 3.4e-9 over these cases and the sweep, T_M <= 5.7e-10). d̂ = z - ω_o J_n ω_M
-    # (ω_o = 20 ω_r, up to 94 rad/s: ω_o J_n = 89 at R0 = 0.05) amplifies the reference's own
-    # error: measured up to 4.0e-6 there, 5.8e-7 at rtol 1e-13 and 5.6e-8 at 1e-14
-    # (converging on the kernel's), so only the 1e-5
+    # tests/test_simulate_accuracy.py, and for the speeds a regression guard 1e-8. At rtol
+    # 1e-12 the reference's own error reached 1.2e-8 on one machine (R0 = 0.05, limit with
+    # anti-windup; at most 3.4e-9 on another), 6.7e-10 at 1e-13 and 5.6e-11 at 1e-14,
+    # converging on the kernel's. d̂ = z - ω_o J_n ω_M (ω_o = 20 ω_r, up to 94 rad/s:
+    # ω_o J_n = 89 at R0 = 0.05) amplifies the reference's own error: measured up to 4.0e-6
+    # at rtol 1e-12, 5.8e-7 at 1e-13 and 5.6e-8 at 1e-14, so only the 1e-5
     for got, i, guard in ((r.omega_M, 0, 1e-8), (r.omega_L, 1, 1e-8), (r.d_hat, 3, 1e-5)):
         e = np.max(np.abs(got - want[i]))
         assert e <= 1e-5 and e <= guard, (i, e)
