@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Install twomass with its test dependencies (and Debian's chromium for the browser tests), then run
+# Install twomass with its test dependencies and the cluster extra (Dask, xarray: the tolerance
+# tests start a LocalCluster), and Debian's chromium for the browser tests, then run
 # every test (tests/test_docker.py builds and checks the Docker image and the compose stack: needs
 # root for its private Docker engine; scripts/docker_check.sh installs docker.io, debootstrap and
 # docker-compose from apt where they are missing; TWOMASS_SKIP_DOCKER=1 leaves it out).
@@ -13,6 +14,6 @@ if [ "$(id -u)" = 0 ]; then
         apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $missing >/dev/null
     fi
 fi
-python3 -m pip install -q -c constraints.txt -e ".[test]"
+python3 -m pip install -q -c constraints.txt -e ".[test,cluster]"
 python3 -m twomass.cli warmup
 python3 -m pytest -q

@@ -173,6 +173,9 @@ def _build_parser() -> argparse.ArgumentParser:
         pass
     else:
         add_simulate_parser(sub, _field_type)
+    from .tolerance_cli import add_tolerance_parsers
+
+    add_tolerance_parsers(sub)
     return parser
 
 
