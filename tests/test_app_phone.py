@@ -42,6 +42,9 @@ _BOXES = r"""() => {
     buttons: pick(el => el.tagName === 'BUTTON').map(el => ({...box(el), text: text(el)})),
     selects: pick(el => el.tagName === 'SELECT').map(el => box(el)),
     handles: pick(el => cls(el, 'noUi-touch-area')).map(el => box(el)),
+    // every typed number box (a Spinner's input), drawn or not
+    typed: all.filter(el => el.tagName === 'INPUT' && el.parentElement
+                            && cls(el.parentElement, 'bk-spin-wrapper')).map(el => box(el)),
     checks: pick(el => cls(el, 'bk-Checkbox')).map(el => ({...box(el), text: text(el)})),
     drawer: pick(el => cls(el, 'card-title')).map(el => ({...box(el), text: text(el)})),
     gains: pick(el => el.tagName === 'TABLE' && el.dataset.table
@@ -145,6 +148,26 @@ def test_phone_drawer_opens_with_touch_sized_controls_that_work(new_page):
     _press(page, "Inertia ratio R0", times=3)
     page.wait_for_function("() => new URLSearchParams(location.search).get('inertia_ratio')"
                            " !== '1'")
+    assert not wait_settled(lambda: screen_mismatches(page))
+    assert page.errors == []
+
+
+def test_phone_drawer_shows_its_typed_number_boxes_and_they_work(new_page):
+    """On a phone the number boxes lose their spin arrows, not themselves: the CSS hid the
+    arrows' wrapper, which holds the input too (every box 0 x 0 px: J_total and K_s, which have
+    no slider, could not be set at all)."""
+    page = _phone(new_page)
+    page.get_by_text("Parameters").first.tap()
+    assert wait_until(lambda: len(_boxes(page)["handles"]) >= 10, TIMEOUT_S), "drawer not open"
+    typed = _boxes(page)["typed"]
+    assert len(typed) >= 20
+    small = [t for t in typed if t["w"] < 60 or t["h"] < TOUCH_PX - 0.5]
+    assert not small, small
+    box = page.get_by_label("J_M + J_L (kg m²)", exact=False).first
+    box.fill("2")
+    box.press("Enter")
+    assert wait_until(lambda: page.evaluate(
+        "() => new URLSearchParams(location.search).get('J_total')") == "2", TIMEOUT_S)
     assert not wait_settled(lambda: screen_mismatches(page))
     assert page.errors == []
 

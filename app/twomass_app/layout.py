@@ -64,7 +64,7 @@ TOUCH_CSS = f"""{_NARROW} {{
   .bk-btn, button, select, input:not([type=checkbox]), .bk-input {{ min-height: 40px; }}
   :host(.bk-Checkbox) {{ min-height: 40px; display: flex; align-items: center; }}
   input[type=checkbox] {{ width: 20px; height: 20px; }}
-  .bk-spin-wrapper {{ display: none !important; }}
+  .bk-spin-btn {{ display: none !important; }}
   .bk-header, .bk-headers-wrapper, .bk-headers {{ flex-wrap: wrap; }}
   .bk-tab {{ min-height: 40px; display: flex; align-items: center; }}
   .noUi-touch-area {{ position: absolute; left: -14px; right: -14px; top: -14px;
