@@ -33,9 +33,10 @@ COPY twomass ./twomass
 COPY app ./app
 COPY docs/errata.md ./docs/errata.md
 COPY deploy/serve.sh ./deploy/serve.sh
-# the project from its own pyproject with the tested constraints; kernels compiled at build time,
+# the project from its own pyproject with the tested constraints, with its cluster extra (the compose
+# file's Dask scheduler and workers run this image); kernels compiled at build time,
 # from / so that numba caches the installed package's kernels (the ones the server imports)
-RUN python -m pip install -c constraints.txt . \
+RUN python -m pip install -c constraints.txt ".[cluster]" \
  && cd / && NUMBA_CACHE_DIR=/opt/numba-cache python -m twomass.cli warmup && cd /srv/twomass \
  && useradd --system --uid 10001 --home /nonexistent --shell /usr/sbin/nologin twomass \
  && chmod -R a-w /srv/twomass \

@@ -377,6 +377,21 @@ python3 "$WORK/compose_sessions.py" "http://127.0.0.1:$TWOMASS_PROXY_PORT/app" "
 if grep -E '\[(error|crit|alert|emerg)\]' "$WORK/proxy.log"; then
     echo "compose check FAILED: errors in the proxy's log"; exit 1
 fi
+# the Dask cluster of the compose file (issue 17): from an app container, a Monte Carlo on the
+# scheduler's two workers gives the app container's own local result, sample for sample
+"${DOCKER[@]}" exec -i "${apps[0]}" python - <<'PY' || { echo "compose check FAILED: the Dask cluster"; "${COMPOSE[@]}" logs --no-color --tail 20 scheduler worker1 worker2; exit 1; }
+import os
+from dask.distributed import Client
+import twomass as tm
+c = Client(os.environ["TWOMASS_DASK_SCHEDULER"], timeout="60s")
+c.wait_for_workers(2, timeout=120)
+args = (tm.Scenario(), {"err_JL": ("uniform", -0.3, 0.3)}, 2000)
+remote = tm.tolerance.monte_carlo(*args, spec={"stable": True, "overshoot": 0.5}, client=c)
+local = tm.tolerance.monte_carlo(*args, spec={"stable": True, "overshoot": 0.5})
+assert remote.met == local.met, (remote.met, local.met)
+print("   Dask cluster: 2 workers; 2,000 samples on the cluster = local:", remote.met)
+c.close()
+PY
 restarts=$("${DOCKER[@]}" inspect -f '{{.RestartCount}}' "${apps[@]}" "$proxy" | xargs)
 [ "$restarts" = "0 0 0" ] || { echo "compose check FAILED: restarts $restarts"; exit 1; }
 for c in "${apps[@]}"; do

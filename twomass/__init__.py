@@ -45,3 +45,8 @@ from .measurement import FrequencyResponse, MeasurementError, read_measurement  
 
 __all__ += ["identify", "Identification", "measured_margins", "read_measurement",
             "FrequencyResponse", "MeasurementError"]
+
+from . import tolerance  # noqa: E402
+from .tolerance import MonteCarloResult, monte_carlo, sweep  # noqa: E402
+
+__all__ += ["tolerance", "sweep", "monte_carlo", "MonteCarloResult"]
