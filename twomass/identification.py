@@ -110,11 +110,10 @@ def _residual(x, s, log_h, w) -> np.ndarray:
 
 
 def _prominent(y, prominence):
-    """Indices of the local maxima of y standing out by ``prominence``, and the prominences."""
+    """Indices of the local maxima of y standing out by ``prominence``."""
     from scipy.signal import find_peaks
 
-    peaks, props = find_peaks(y, prominence=prominence)
-    return peaks, props["prominences"]
+    return find_peaks(y, prominence=prominence)[0]
 
 
 def _first_mode(fr: FrequencyResponse):
@@ -128,8 +127,7 @@ def _first_mode(fr: FrequencyResponse):
         raise MeasurementError("the coherence is below 0.5 at all but "
                                f"{idx.size} frequencies: nothing to fit")
     ys = y[idx]
-    dips, _ = _prominent(-ys, PROMINENCE_DB)
-    peaks, _ = _prominent(ys, PROMINENCE_DB)
+    dips, peaks = _prominent(-ys, PROMINENCE_DB), _prominent(ys, PROMINENCE_DB)
     band = (f"between {w[0] / (2 * math.pi):.4g} and {w[-1] / (2 * math.pi):.4g} Hz")
     for d in dips:
         after = peaks[peaks > d]
@@ -326,12 +324,12 @@ def identify(source, *, delay: bool = True, band=None) -> Identification:
         return _residual(x, s, log_h, wts)
 
     lower = np.array([-np.inf, -np.inf, -np.inf, 0.0, 0.0])[free]
+    scale = np.array([1.0, 1.0, 1.0, max(x0[3], 1e-12), max(x0[4], 1e-3 / fr.omega[-1])])[free]
     best = None
     for k in _C_STARTS:
         start = x0.copy()
         start[3] *= k
-        scale = np.array([1.0, 1.0, 1.0, max(x0[3], 1e-12), max(x0[4], 1e-3 / fr.omega[-1])])
-        sol = least_squares(fun, start[free], bounds=(lower, np.inf), x_scale=scale[free],
+        sol = least_squares(fun, start[free], bounds=(lower, np.inf), x_scale=scale,
                             method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=400)
         if best is None or sol.cost < best.cost:
             best = sol

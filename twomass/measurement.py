@@ -29,10 +29,8 @@ References
 from __future__ import annotations
 
 import csv
-import io
 import math
 import os
-import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -255,8 +253,8 @@ def _decode(data) -> tuple[str, str]:
     return text, name
 
 
-def _table(text: str) -> tuple[str, dict, list[tuple[int, list[str]]], list[str]]:
-    """(kind, column -> (index, factor), numbered rows, header as written)."""
+def _table(text: str) -> tuple[str, dict, list[tuple[int, list[str]]]]:
+    """(kind, column -> (index, factor, name as written), numbered rows)."""
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())]
     body = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
     if not body:
@@ -273,40 +271,47 @@ def _table(text: str) -> tuple[str, dict, list[tuple[int, list[str]]], list[str]
             raise MeasurementError(f"a column name of {len(raw.strip())} characters (at most "
                                    f"{_MAX_NAME}): not a measurement CSV; " + _KINDS_TEXT,
                                    header_line)
-    known = []
+    keys = []                               # each cell's (column, factor), or why not
     for raw in header:
         try:
-            _column_key(raw, header_line)
-            known.append(True)
-        except MeasurementError:
-            known.append(False)
-    if not any(known):
+            keys.append(_column_key(raw, header_line))
+        except MeasurementError as exc:
+            keys.append(exc)
+    if all(isinstance(k, MeasurementError) for k in keys):
         shown = header_text.strip()
         shown = shown if len(shown) <= 60 else shown[:55] + "..."
         raise MeasurementError(f"not a measurement CSV: its header {shown!r} names no known "
                                "column; " + _KINDS_TEXT, header_line)
     cols = {}
-    for k, raw in enumerate(header):
-        col, factor = _column_key(raw, header_line)
+    for k, (raw, key) in enumerate(zip(header, keys)):
+        if isinstance(key, MeasurementError):
+            raise key
+        col, factor = key
         if col in cols:
             raise MeasurementError(f"{col!r} is given twice", header_line, raw.strip()[:40])
         cols[col] = (k, factor, raw.strip())
+    kind = _kind(cols, header_line, f" (the header has {', '.join(h.strip() for h in header)})")
+    rows = [(i, r) for (i, r) in zip((i for i, _ in body[1:]),
+                                     csv.reader([ln for _, ln in body[1:]], delimiter=delimiter))]
+    return kind, cols, rows
+
+
+def _kind(cols: dict, line, has: str = "") -> str:
+    """"frf" or "trace" from the columns (column -> (index, factor, name as written)); an extra
+    or a missing column is refused (``has``: what the source holds, for the message)."""
     kind = "frf" if "frequency" in cols else "trace" if "t" in cols else None
     if kind is None:
         raise MeasurementError("the header names neither a frequency nor a time column: "
-                               + _KINDS_TEXT, header_line)
+                               + _KINDS_TEXT, line)
     allowed = FRF_COLUMNS if kind == "frf" else TRACE_COLUMNS
     for col, (_, _, raw) in cols.items():
         if col not in allowed:
-            raise MeasurementError(f"extra column {raw!r}: " + _KINDS_TEXT, header_line, raw)
+            raise MeasurementError(f"extra column {raw!r}: " + _KINDS_TEXT, line, raw)
     missing = [_SHOWN[c] for c in _REQUIRED[kind] if c not in cols]
     if missing:
         raise MeasurementError(f"missing column{'s' * (len(missing) > 1)} "
-                               f"{', '.join(missing)} (the header has "
-                               f"{', '.join(h.strip() for h in header)})", header_line)
-    rows = [(i, r) for (i, r) in zip((i for i, _ in body[1:]),
-                                     csv.reader([ln for _, ln in body[1:]], delimiter=delimiter))]
-    return kind, cols, rows, header
+                               f"{', '.join(missing)}{has}", line)
+    return kind
 
 
 def _columns(cols, rows) -> dict[str, np.ndarray]:
@@ -380,9 +385,7 @@ def read_measurement(source, *, name: str = "") -> FrequencyResponse:
         lengths = {len(v) for v in data.values()}
         if len(lengths) > 1:
             raise MeasurementError(f"the columns have different lengths {sorted(lengths)}")
-        kind = "frf" if "frequency" in cols else "trace" if "t" in cols else None
-        if kind is None:
-            raise MeasurementError("neither a frequency nor a time column: " + _KINDS_TEXT)
+        kind = _kind(cols, None)
         n = lengths.pop() if lengths else 0
         rows = [(j + 2, []) for j in range(n)]
         for col, v in data.items():
@@ -390,23 +393,16 @@ def read_measurement(source, *, name: str = "") -> FrequencyResponse:
             if bad.size:
                 raise MeasurementError(f"{v[bad[0]]} is not a finite number",
                                        int(bad[0]) + 2, cols[col][2])
-        for col, (_, _, raw) in cols.items():
-            allowed = FRF_COLUMNS if kind == "frf" else TRACE_COLUMNS
-            if col not in allowed:
-                raise MeasurementError(f"extra column {raw!r}: " + _KINDS_TEXT, None, raw)
-        missing = [_SHOWN[c] for c in _REQUIRED[kind] if c not in cols]
-        if missing:
-            raise MeasurementError(f"missing column {', '.join(missing)}")
     else:
         text, file_name = _decode(source)
         name = name or file_name
-        kind, cols, rows, _ = _table(text)
+        kind, cols, rows = _table(text)
         data = _columns(cols, rows)
     n_rows = len(rows)
     if kind == "frf":
         if n_rows < MIN_POINTS:
             raise MeasurementError(f"{n_rows} frequencies: a fit needs at least {MIN_POINTS}")
-        k_f, f_factor, f_raw = cols["frequency"]
+        _, f_factor, f_raw = cols["frequency"]
         _increasing(data["frequency"], rows, f_raw, "Hz" if f_factor != 1.0 else "rad/s")
         if data["frequency"][0] <= 0:
             raise MeasurementError("frequencies must be > 0", rows[0][0], f_raw)
