@@ -39,7 +39,7 @@ import numpy as np
 from .scenario import BOUNDS, OBSERVERS, Scenario
 from .simulate import METRIC_NAMES, simulate_batch
 
-__all__ = ["sweep", "monte_carlo", "MonteCarloResult", "wilson_interval", "BATCH",
+__all__ = ["sweep", "monte_carlo", "MonteCarloResult", "wilson_interval", "connect", "BATCH",
            "MAX_SWEEP_RUNS", "MAX_SAMPLES", "SPEC_METRICS", "DISTRIBUTIONS", "SCHEDULER_ENV"]
 
 #: Scenarios per batch (one simulate_batch call; one Dask task).
@@ -223,24 +223,53 @@ def run_batch(base: dict, columns: dict, observers: tuple) -> dict:
     return out
 
 
+def connect(address: str, source: str = "the scheduler"):
+    """A ``dask.distributed.Client`` to the scheduler at ``address``.
+
+    Parameters
+    ----------
+    address : str
+        ``tcp://host:8786``.
+    source : str, optional
+        Where the address came from, for the messages (``--scheduler``, the environment).
+
+    Returns
+    -------
+    dask.distributed.Client
+
+    Raises
+    ------
+    ValueError
+        Without dask.distributed, or when the scheduler cannot be reached within
+        :data:`CONNECT_TIMEOUT`.
+    """
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ValueError(f"{source} needs dask.distributed (pip install twomass[cluster])") \
+            from None
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(f"the Dask scheduler at {address!r} ({source}) cannot be reached: "
+                         f"{exc}") from None
+
+
+#: The client of each address named by :data:`SCHEDULER_ENV`, made once per process.
+_ENV_CLIENTS: dict = {}
+
+
 def _client(client):
-    """The Dask client to use: ``client``, or one to the scheduler named by
-    :data:`SCHEDULER_ENV`, or None (this machine's threads)."""
+    """The Dask client to use: ``client``, or the one to the scheduler named by
+    :data:`SCHEDULER_ENV` (made once), or None (this machine's threads)."""
     if client is not None:
         return client
     address = os.environ.get(SCHEDULER_ENV, "").strip()
     if not address:
         return None
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise ValueError(f"{SCHEDULER_ENV}={address!r} is set but dask.distributed is not "
-                         "installed (pip install twomass[cluster])") from None
-    try:
-        return Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"the Dask scheduler at {address!r} ({SCHEDULER_ENV}) cannot be "
-                         f"reached: {exc}") from None
+    if address not in _ENV_CLIENTS:
+        _ENV_CLIENTS[address] = connect(address, SCHEDULER_ENV)
+    return _ENV_CLIENTS[address]
 
 
 def _run(tasks: list, observers, base: dict, client, progress) -> list:

@@ -123,22 +123,6 @@ class _Bar:
             self.stream.write("\n")
 
 
-def _client(address):
-    if address is None:
-        return None
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise ValueError("--scheduler needs dask.distributed (pip install twomass[cluster])") \
-            from None
-    from .tolerance import CONNECT_TIMEOUT
-
-    try:
-        return Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"the Dask scheduler at {address!r} cannot be reached: {exc}") from None
-
-
 def _run(args, command: str) -> None:
     from . import tolerance
 
@@ -150,7 +134,8 @@ def _run(args, command: str) -> None:
     if len(text) > 1_000_000:
         raise ValueError("the spec file is over 1 MB")
     kwargs = read_spec(text, command)
-    client = _client(args.scheduler)
+    client = None if args.scheduler is None else tolerance.connect(args.scheduler,
+                                                                   "--scheduler")
     bar = _Bar()
     try:
         if command == "sweep":
