@@ -12,7 +12,6 @@ import pytest
 
 import twomass as tm
 from twomass.identification import model_response
-from twomass.examples import example_path
 from twomass_app import exports
 from twomass_app.dashboard import MAIN_TABS, Dashboard
 from twomass_app.identify_view import NO_EXAMPLE, plant_changes

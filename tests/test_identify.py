@@ -11,7 +11,6 @@ import json
 import math
 import subprocess
 import sys
-import warnings
 
 import control
 import numpy as np

@@ -33,7 +33,8 @@ from .compute import OBSERVERS, PAPER, Results, compute
 from .state import QUERY_KEYS, DashboardState, _format, parse_query, to_query
 
 __all__ = ["FILENAMES", "MAX_JSON_BYTES", "TIME_UNITS", "export_buttons", "gains_csv",
-           "html_report", "import_widget", "params_from_json", "params_json", "time_csv"]
+           "html_report", "import_widget", "params_from_json", "params_json", "time_csv",
+           "uploaded"]
 
 #: Largest parameter file accepted by :func:`params_from_json` (bytes, UTF-8).
 MAX_JSON_BYTES = 64 * 1024
@@ -564,6 +565,21 @@ def refused_upload(data) -> str | None:
             f"{shown}; it was not sent and nothing changed")
 
 
+def uploaded(widget, data):
+    """The file a FileInput's new ``value`` holds: ``(bytes, name or None)``, or None when
+    nothing was chosen (the value cleared). Panel reads an empty file as no value (then the
+    file's name is set); with ``multiple=True`` set by someone, the first file."""
+    name = widget.filename
+    if data is None and not (isinstance(name, str) and name):
+        return None
+    if data is None:
+        data = b""
+    if isinstance(data, list):
+        data = data[0] if data else b""
+        name = name[0] if isinstance(name, list) and name else None
+    return data, (name if isinstance(name, str) and name else None)
+
+
 def import_widget(apply_values: Callable[[dict, list, str | None], None]):
     """A file input for a parameter file written by :func:`params_json`.
 
@@ -590,16 +606,10 @@ def import_widget(apply_values: Callable[[dict, list, str | None], None]):
                                         label="Parameter file (.json)"))
 
     def _on_upload(event):
-        data = event.new
-        if data is None and not (isinstance(widget.filename, str) and widget.filename):
+        chosen = uploaded(widget, event.new)
+        if chosen is None:
             return
-        if data is None:                    # Panel reads an empty file as no value
-            data = b""
-        name = widget.filename
-        if isinstance(data, list):          # multiple=True was set by someone: first file
-            data = data[0] if data else b""
-            name = name[0] if isinstance(name, list) and name else None
-        name = name if isinstance(name, str) and name else None
+        data, name = chosen
         values, notices = params_from_json(data)
         try:
             apply_values(values, notices, name)

@@ -24,13 +24,12 @@ from twomass.identification import PARAMETERS
 
 from .compat import guard_client_changes
 from .controls import refusal
+from .exports import uploaded
 from .figures import COLORS, _fig, _legend
 from .jobs import Latest
 from .layout import touch
 from .tables import table_html, table_pane
 
-#: The fields "Use this plant" sets from the identification (the rest are rescaled or zeroed).
-PLANT_FIELDS = ("J_total", "K_s", "inertia_ratio", "shaft_damping")
 #: Fields in seconds, rad (an angle at the same speeds), N m and N m s/rad that follow the
 #: plant's scales.
 TIME_FIELDS = ("t_end", "disturbance_time", "sample_time", "backlash")
@@ -48,8 +47,8 @@ def _round(v: float) -> float:
 def plant_changes(fit: tm.Identification, fields: dict) -> tuple[dict, str]:
     """The state changes of "Use this plant", and a sentence saying what they are.
 
-    The plant fields (:data:`PLANT_FIELDS`) become the identified ones and the model errors 0
-    (the measurement is the real machine). The experiment keeps its shape on the new plant:
+    The plant fields (:meth:`twomass.Identification.scenario_fields`) become the identified
+    ones and the model errors 0 (the measurement is the real machine). The experiment keeps its shape on the new plant:
     times scale with the plant's time unit √(J/K_s), and so do angles (the backlash) at the
     same speeds; torques scale with J·ω·√(K_s/J) = √(J K_s) (a speed step accelerates the same
     normalized way, and the shaft's twist T/K_s keeps its ratio to the backlash), frictions
@@ -152,14 +151,12 @@ class IdentifyView(pn.viewable.Viewer):
 
     # -- the ways in (every one checked on the server) ----------------------------------------
     def _on_upload(self, event) -> None:
-        data, name = event.new, self.upload.filename
-        if data is None and not (isinstance(name, str) and name):
+        chosen = uploaded(self.upload, event.new)
+        if chosen is None:
             return
-        name = name if isinstance(name, str) and name else "the uploaded file"
+        data, name = chosen
         try:
-            if isinstance(data, list):      # multiple=True set by someone: the first file
-                data = data[0] if data else b""
-            self.load(b"" if data is None else data, name)
+            self.load(data, name or "the uploaded file")
         finally:
             self.upload.clear()
 
