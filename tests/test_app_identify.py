@@ -11,7 +11,7 @@ import math
 import pytest
 from conftest import TIMEOUT_S, wait_until
 from test_app_screen import (ALL_ELEMENTS_JS, _open, _read, _tab, _url, _wait_url, assert_screen_matches,
-                             numbers_differ, url_state)
+                             numbers_differ, url_state, wait_settled)
 
 import twomass as tm
 from twomass.examples import example_path
@@ -67,29 +67,19 @@ def _url_search(page):
     return page.evaluate("() => location.search")
 
 
-def _settled(fn):
-    last = []
-
-    def ok():
-        last[:] = [fn()]
-        return not last[0]
-    wait_until(ok, TIMEOUT_S)
-    return last[0]
-
-
 def test_an_example_is_fitted_used_and_overlaid(page):
     _open(page)
     before = _url(page)
     _tab(page, "Identify")
     page.locator("select:has(option:text-is('frf_mill.csv'))").select_option(label=EXAMPLE)
     fit = tm.identify(example_path(EXAMPLE))
-    assert not _settled(lambda: _identify_mismatches(page, fit))
+    assert not wait_settled(lambda: _identify_mismatches(page, fit))
     status = " ".join(_read(page)["status"])
     assert EXAMPLE in status and f"NRMSE {fit.nrmse_db:.1f} dB" in status, status
     assert _url(page) == before                           # a measurement is not in the link
     # the Compare tab: the margins on the measurement, next to the model's
     _tab(page, "Compare")
-    assert not _settled(lambda: _measured_rows_mismatches(page, fit))
+    assert not wait_settled(lambda: _measured_rows_mismatches(page, fit))
     # its plant now: the link carries the identified parameters
     _tab(page, "Identify")
     page.get_by_role("button", name="Use this plant").click()
@@ -101,7 +91,7 @@ def test_an_example_is_fitted_used_and_overlaid(page):
     assert float(url["err_JM"]) == 0.0
     _tab(page, "Compare")
     assert_screen_matches(page, "Use this plant")         # every table is the new plant's
-    assert not _settled(lambda: _measured_rows_mismatches(page, fit))
+    assert not wait_settled(lambda: _measured_rows_mismatches(page, fit))
     assert page.errors == []
 
 
@@ -111,7 +101,7 @@ def test_a_bad_upload_names_its_line_and_changes_nothing(page):
     page.locator("select:has(option:text-is('frf_paper.csv'))").select_option(
         label="frf_paper.csv")
     fit = tm.identify(example_path("frf_paper.csv"))
-    assert not _settled(lambda: _identify_mismatches(page, fit))
+    assert not wait_settled(lambda: _identify_mismatches(page, fit))
     before = _url(page)
     lines = example_path("frf_paper.csv").read_text().splitlines()
     lines[10] = lines[10].rsplit(",", 1)[0] + ",abc"       # line 11: a phase that is text
