@@ -4,9 +4,10 @@ Each :class:`Session` does what a browser tab does on the wire, and nothing more
 
 1. ``GET /app`` (the page: the server creates the session; a proxy may set a route cookie),
 2. opens the websocket with the page's session token (and the cookie),
-3. ``PULL-DOC-REQ`` -> ``PULL-DOC-REPLY`` (the document, kept as JSON only), and the
-   ``PATCH-DOC`` messages that complete it if the page was pulled while still being built,
-4. sends the ``document_ready`` event (Panel then runs its onload callbacks),
+3. ``PULL-DOC-REQ`` -> ``PULL-DOC-REPLY`` (the document, kept as JSON only),
+4. sends the ``document_ready`` event, as BokehJS does once it has drawn the pulled page
+   (Panel then runs its onload callbacks), and reads the ``PATCH-DOC`` messages that complete
+   the page if it was pulled while still being built,
 5. changes a slider's ``value`` (``PATCH-DOC``) and waits for the server's ``PATCH-DOC``
    that carries new data for a named ColumnDataSource.
 
@@ -24,6 +25,7 @@ import re
 import time
 import urllib.parse
 
+from bokeh.util.token import get_session_id
 from tornado.httpclient import AsyncHTTPClient, HTTPRequest
 from tornado.websocket import websocket_connect
 
@@ -72,8 +74,11 @@ class Session:
         self.source_id = self.slider_id = None
         self.doc = None
 
-    async def open(self, timeout: float = 60.0) -> None:
-        """Load the page, connect the websocket, pull the document and report it ready."""
+    async def open(self, timeout: float = 60.0, before_connect=None) -> None:
+        """Load the page, connect the websocket, pull the document and report it ready.
+
+        ``before_connect(session_id)``: an async callable awaited between the page and the
+        websocket (a browser that is slow to load the page's scripts)."""
         # a browser per session: no client-side queue of page loads (tornado's default is 10)
         http = AsyncHTTPClient(max_clients=1000)
         page = await http.fetch(self.url, request_timeout=timeout)
@@ -81,6 +86,8 @@ class Session:
         if token is None:
             raise ProtocolError("no session token in the page")
         cookies = [c.split(";")[0] for c in page.headers.get_list("Set-Cookie")]
+        if before_connect is not None:
+            await before_connect(get_session_id(token.group(1)))
         parts = urllib.parse.urlsplit(self.url)
         ws_url = urllib.parse.urlunsplit(("ws", parts.netloc, parts.path.rstrip("/") + "/ws", "", ""))
         headers = {"Origin": f"http://{parts.netloc}"}
@@ -100,6 +107,11 @@ class Session:
         # find_models); the app builds its page in steps, so a client as quick as this one
         # may pull it before the plots and the controls are in it
         self.doc = [json.loads(content)["doc"]]
+        # drawn (BokehJS says so once it has rendered the pulled document; a page built in
+        # steps sends the rest after it)
+        await self._send("PATCH-DOC", {"events": [{
+            "kind": "MessageSent", "msg_type": "bokeh_event",
+            "msg_data": {"type": "event", "name": "document_ready", "values": {"type": "map"}}}]})
         built = BUILT in content or BUILDING not in content   # (an app built at once)
         deadline = time.perf_counter() + timeout
         while not built:
@@ -117,9 +129,6 @@ class Session:
             raise ProtocolError(f"document lacks {self.source_name!r} or the slider")
         self.source_id, self.slider_id = src[0]["id"], sliders[0]["id"]
         self._marker = re.compile(r'"id":\s*"%s"' % re.escape(self.source_id))
-        await self._send("PATCH-DOC", {"events": [{
-            "kind": "MessageSent", "msg_type": "bokeh_event",
-            "msg_data": {"type": "event", "name": "document_ready", "values": {"type": "map"}}}]})
 
     async def change(self, value: float, timeout: float = 60.0) -> float:
         """Set the slider's value; returns seconds until the source's new data has arrived."""

@@ -66,9 +66,18 @@ if ! command -v dockerd >/dev/null || ! command -v debootstrap >/dev/null \
         docker-compose >/dev/null
 fi
 
-echo "== private docker engine in $WORK"
+# overlay2 where the kernel can mount an overlay on $WORK's file system: vfs copies the whole
+# file system for every layer (the build took ~5 min with it on 2026-12-17, RESULTS.md)
+DRIVER=vfs
+mkdir -p "$WORK/ov/l" "$WORK/ov/u" "$WORK/ov/w" "$WORK/ov/m"
+if mount -t overlay overlay -o "lowerdir=$WORK/ov/l,upperdir=$WORK/ov/u,workdir=$WORK/ov/w" \
+        "$WORK/ov/m" 2>/dev/null; then
+    umount "$WORK/ov/m"; DRIVER=overlay2
+fi
+rm -rf "$WORK/ov"
+echo "== private docker engine in $WORK (storage driver $DRIVER)"
 dockerd --data-root "$WORK/data" --exec-root "$WORK/exec" --pidfile "$WORK/dockerd.pid" \
-    -H "$SOCK" --storage-driver=vfs --bridge=none --iptables=false --ip-forward=false \
+    -H "$SOCK" --storage-driver="$DRIVER" --bridge=none --iptables=false --ip-forward=false \
     --ip-masq=false > "$WORK/dockerd.log" 2>&1 &
 DOCKERD_PID=$!
 for _ in $(seq 100); do "${DOCKER[@]}" info >/dev/null 2>&1 && break; sleep 0.3; done

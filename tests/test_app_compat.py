@@ -494,3 +494,29 @@ def test_keyboard_shim_finds_bokehs_dom_and_sets_what_it_should(compat, app_serv
 def test_keyboard_shim_is_installed_by_the_app():
     main = (REPO_ROOT / "app" / "main.py").read_text()
     assert 'js_on_event("document_ready", CustomJS(code=KEYBOARD_JS))' in main
+
+
+# -- hold -------------------------------------------------------------------------------------
+def test_hold_sends_a_blocks_changes_together_once_it_ends(compat):
+    """Inside ``hold(doc)`` the document's change callbacks see nothing; at its end they see
+    each changed property once, with its last value (Bokeh's 'combine'); a hold inside it
+    leaves the sending to the outer one. (That a page pulled mid-build gets them, where
+    ``pn.io.hold`` dropped them, is test_app_late_connection.py.)"""
+    from bokeh.document import Document
+    from bokeh.models import Div
+
+    doc, div = Document(), Div(text="a")
+    doc.add_root(div)
+    seen = []
+    doc.on_change(lambda event: seen.append((event.attr, event.new)))
+    with compat.hold(doc):
+        div.text = "b"
+        with compat.hold(doc):
+            div.text = "c"
+        assert seen == []
+        div.width = 7
+    assert sorted(seen) == [("text", "c"), ("width", 7)]
+    assert doc.callbacks.hold_value is None
+    with compat.hold(None):          # no page: nothing to hold (pn.state.curdoc is None here)
+        div.text = "d"
+    assert seen[-1] == ("text", "d")

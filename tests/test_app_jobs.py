@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+from types import SimpleNamespace
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
@@ -211,16 +212,17 @@ def test_maps_run_below_page_updates():
 
 
 class _SessionDoc(Document):
-    """A document that says it belongs to a server session; its next-tick callbacks wait in
-    :attr:`calls` (the loop's turns are the test's)."""
+    """A document that says it belongs to a server session (``connections`` browsers connected
+    to it); its next-tick callbacks wait in :attr:`calls` (the loop's turns are the test's)."""
 
-    def __init__(self):
+    def __init__(self, connections: int = 0):
         super().__init__()
         self.calls, self.closed = [], False
+        self.context = SimpleNamespace(session=SimpleNamespace(connection_count=connections))
 
     @property
     def session_context(self):
-        return object()
+        return self.context
 
     def add_next_tick_callback(self, callback):
         if self.closed:
@@ -238,6 +240,27 @@ def test_in_turns_runs_one_step_per_turn_of_the_loop_in_order():
         fn()
         assert ran == list(range(k + 1))
     assert not doc.calls
+
+
+def test_in_turns_waits_while_a_connected_browser_draws_the_page(monkeypatch):
+    """A browser connected and the page not yet drawn (no ``document_ready``): the next step
+    waits for Panel's onload (Panel would drop its layout changes meanwhile); then the steps go
+    on, a turn each. On the old code the step ran at once."""
+    import panel as pn
+
+    loaded = []
+    monkeypatch.setattr(pn.state, "onload", lambda callback, threaded=False: loaded.append(
+        callback))
+    doc, ran = _SessionDoc(connections=1), []
+    in_turns(doc, [lambda k=k: ran.append(k) for k in range(2)])
+    doc.calls.pop(0)()
+    assert ran == [] and doc.calls == [] and len(loaded) == 1
+    monkeypatch.setattr(type(pn.state), "loaded", property(lambda self: True))
+    loaded[0]()                           # document_ready: a turn is scheduled
+    for k in range(2):
+        doc.calls.pop(0)()
+        assert ran == list(range(k + 1))
+    assert doc.calls == [] and len(loaded) == 1
 
 
 def test_in_turns_without_a_session_runs_every_step_at_once():

@@ -31,6 +31,7 @@ import panel as pn
 from bokeh.models import Spacer
 
 from . import theory
+from .compat import hold
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .identify_view import IdentifyView
@@ -135,7 +136,7 @@ class Dashboard(pn.viewable.Viewer):
         """Build a top-level tab when it is first opened; the Variants table is computed
         while its tab is open."""
         name = MAIN_TABS[event.new]
-        with pn.io.hold():
+        with hold():
             self._fill(name)
             self.store.variants_open = name == "Variants"
 
@@ -172,7 +173,7 @@ class Dashboard(pn.viewable.Viewer):
         """Presentation mode on or off: the page's text sizes (:data:`.layout.PRESENT_CSS`)
         and the controls' drawer folded (the Compare tab follows on its own)."""
         on = self.state.presentation == "on"
-        with pn.io.hold():
+        with hold():
             self.page.stylesheets = [PRESENT_CSS] if on else []
             self.drawer.collapsed = on
 

@@ -29,6 +29,8 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
+from .compat import hold
+
 log = logging.getLogger("twomass.app")
 
 #: Threads computing page updates, shared by every page of the process (one update per page).
@@ -187,6 +189,13 @@ def in_turns(doc, steps) -> None:
     (``GET``) is answered before the first step, so the browser loads its scripts while the
     server builds.
 
+    Once a browser is connected and until it says it has drawn the page (``document_ready``),
+    the steps wait: it can pull the page at any moment, and Panel 1.9.4 drops the layout changes
+    made in that interval (a Panel layout holds its model updates with ``pn.io.hold``, which discards
+    what it held on a page not yet ready, expecting the page to be pulled later). A browser
+    that pulled a half-built page then never got its controls
+    (``tests/test_app_late_connection.py``).
+
     Parameters
     ----------
     doc : bokeh.document.Document or None
@@ -200,13 +209,21 @@ def in_turns(doc, steps) -> None:
         for step in steps:
             step()
         return
+    waiting = []
 
     def turn():
         import panel as pn
+        from panel.io.state import set_curdoc
 
+        with set_curdoc(doc):
+            if _drawing(doc):
+                if not waiting:             # (once: the steps go on when the page is drawn)
+                    waiting.append(True)
+                    pn.state.onload(_next_turn)
+                return
         step = steps.pop(0)
         try:
-            with pn.io.hold(doc):
+            with hold(doc):
                 step()
         finally:
             if steps:
@@ -214,13 +231,22 @@ def in_turns(doc, steps) -> None:
 
     def _next_turn():
         try:
-            doc.add_next_tick_callback(turn)
+            doc.add_next_tick_callback(turn)     # (the one Document method safe from threads)
         except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
             log.info("page closed before it was built (%s)", type(exc).__name__)
             steps.clear()
 
     if steps:
         _next_turn()
+
+
+def _drawing(doc) -> bool:
+    """A browser is connected to the page and has not yet said it has drawn it (call with
+    ``doc`` as Panel's current document)."""
+    import panel as pn
+
+    session = doc.session_context.session
+    return bool(session is not None and session.connection_count and not pn.state.loaded)
 
 
 class Busy(RuntimeError):
