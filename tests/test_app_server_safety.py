@@ -34,16 +34,6 @@ def server():
         yield served
 
 
-@pytest.fixture(scope="module")
-def quiet_server():
-    """A server of its own for the odd links: the heavy links of the tests before them leave
-    work running on the shared one (their pages' batches finish unseen), and a page opened
-    behind it once took over the 60 s the protocol client waits for a build (failed in CI,
-    twice, on the 1200-key case; 2 s alone)."""
-    with serve_panel("app/", "app", prefix="twomass_odd_links_") as served:
-        yield served
-
-
 class Page(Client):
     """A protocol session that keeps every message and can wait for one."""
 
@@ -154,8 +144,8 @@ def test_a_heavy_link_is_shortened_with_a_notice_and_the_page_keeps_working(serv
     ("view=" + "7" * 4400, "4400 characters"),
     ("&".join(f"k{i}=1" for i in range(1200)), "and 1195 more"),   # Tornado: a bare 400
 ], ids=["5000-digit unknown key", "5000-digit K_s", "4400-digit view", "1200 keys"])
-def test_an_odd_link_gets_a_notice_and_a_working_page(quiet_server, query, expect):
-    base, log_path = quiet_server
+def test_an_odd_link_gets_a_notice_and_a_working_page(server, query, expect):
+    base, log_path = server
     start = Path(log_path).stat().st_size
     with urllib.request.urlopen(f"{base}/app?{query}", timeout=30) as r:
         assert r.status == 200
