@@ -23,6 +23,7 @@ Variants           :class:`.views.VariantsView`
 Theory             :func:`.theory.theory_panel`
 Export / import    :class:`.views.ExportView`
 Identify           :class:`.identify_view.IdentifyView` (a measurement in, a plant out)
+Tolerances         :class:`.tolerance_view.ToleranceView` (Monte Carlo over tolerances)
 =================  ======================================================================
 """
 from __future__ import annotations
@@ -35,6 +36,7 @@ from .compat import hold
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .identify_view import IdentifyView
+from .tolerance_view import ToleranceView
 from .jobs import in_turns
 from .layout import FLOW_CSS, HEADER_CSS, PRESENT_CSS, drawer
 from .robustness_view import RobustnessView
@@ -45,7 +47,8 @@ from .views import (BusyView, ExportView, HistoryView, NoticeView, PageLink, Pre
 
 #: Widths (px) of the controls' drawer, open and folded (its title only).
 DRAWER_PX, DRAWER_FOLDED_PX = 330, 150
-MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import", "Identify")
+MAIN_TABS = ("Compare", "Robustness map", "Variants", "Theory", "Export / import", "Identify",
+             "Tolerances")
 #: Name of the page's hidden mark model while the page is built, and once it is complete
 #: (tests and benchmarks wait for it: ``Bokeh.documents[0].get_model_by_name("page_built")``).
 BUILDING, BUILT = "page_building", "page_built"
@@ -128,7 +131,8 @@ class Dashboard(pn.viewable.Viewer):
                      "Variants": lambda: VariantsView(self.store),
                      "Theory": theory.theory_panel,
                      "Export / import": lambda: ExportView(self.store),
-                     "Identify": lambda: IdentifyView(self.store)}[name]
+                     "Identify": lambda: IdentifyView(self.store),
+                     "Tolerances": lambda: ToleranceView(self.store, self._load_cell)}[name]
             self.views[name] = build()
         return self.views[name]
 
@@ -140,9 +144,10 @@ class Dashboard(pn.viewable.Viewer):
             self._fill(name)
             self.store.variants_open = name == "Variants"
 
-    def _load_cell(self, changes: dict) -> None:
-        """A clicked robustness-map cell: load it and show it in the Compare tab."""
-        notices = self.store.apply(changes, source="Robustness-map cell")
+    def _load_cell(self, changes: dict, source: str = "Robustness-map cell") -> None:
+        """A clicked robustness-map cell or a failing tolerance sample: load it and show it in
+        the Compare tab."""
+        notices = self.store.apply(changes, source=source)
         if not notices:
             self.main_tabs.active = 0
 
@@ -166,8 +171,9 @@ class Dashboard(pn.viewable.Viewer):
     def close(self) -> None:
         """The page has closed: drop its waiting computations and its map."""
         self.store.close()
-        if "Robustness map" in self.views:
-            self.views["Robustness map"].close()
+        for name in ("Robustness map", "Tolerances"):
+            if name in self.views:
+                self.views[name].close()
 
     def _on_presentation(self, *events) -> None:
         """Presentation mode on or off: the page's text sizes (:data:`.layout.PRESENT_CSS`)
