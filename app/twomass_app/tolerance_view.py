@@ -55,6 +55,14 @@ NARROW = dict(width=170)
 _CLIENT: dict = {}
 
 
+def _in_range(w, value):
+    """A number entry's value, or a ValueError saying its range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or not w.start <= value <= w.end:
+        raise ValueError(f"must be a number in [{w.start:g}, {w.end:g}], got {str(value)[:20]}")
+    return value
+
+
 def pairs(*widgets) -> list:
     """Rows of two widgets."""
     return [pn.Row(*widgets[k:k + 2], sizing_mode="stretch_width")
@@ -160,10 +168,15 @@ class ToleranceView(pn.viewable.Viewer):
         self.cancel = touch(pn.widgets.Button(label="Cancel", width=100, disabled=True))
         self.load_button = touch(pn.widgets.Button(label="Load into Compare", width=170,
                                                    disabled=True))
-        for w in (*self.inputs.values(), self.max_overshoot, self.max_settling, self.n,
-                  self.metric, self.at, self.failing):
+        for w in (self.n, self.metric, self.at, self.failing):
             guard_client_changes(w, lambda prop, raw, *why, w=w: store.refuse(
-                w.label, refusal(prop, raw, "is not allowed here")))
+                w.label, refusal(prop, raw, "is not one of the choices")))
+        # Panel's FloatInput does not enforce start/end on the server (nan, inf, 1e308 and -1
+        # are taken silently): each value is checked here, as a link's is
+        for w in (*self.inputs.values(), self.max_overshoot, self.max_settling):
+            guard_client_changes(w, lambda prop, raw, *why, w=w: store.refuse(
+                w.label, (why[0] if why else refusal(prop, raw, "is not allowed here"))
+                + f"; kept {w.value:g}"), check=partial(_in_range, w))
         self.progress = pn.indicators.Progress(value=0, max=100, width=200, visible=False)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", name="tolerance_status")
         self.curve = {o: ColumnDataSource(name=f"tolerance_curve_{o}",
