@@ -40,7 +40,8 @@ from .scenario import BOUNDS, OBSERVERS, Scenario
 from .simulate import METRIC_NAMES, simulate_batch
 
 __all__ = ["sweep", "monte_carlo", "MonteCarloResult", "wilson_interval", "connect", "BATCH",
-           "MAX_SWEEP_RUNS", "MAX_SAMPLES", "SPEC_METRICS", "DISTRIBUTIONS", "SCHEDULER_ENV"]
+           "MAX_SWEEP_RUNS", "MAX_SAMPLES", "SPEC_METRICS", "DISTRIBUTIONS", "SCHEDULER_ENV",
+           "environment_client"]
 
 #: Scenarios per batch (one simulate_batch call; one Dask task).
 BATCH = 1000
@@ -259,17 +260,31 @@ def connect(address: str, source: str = "the scheduler"):
 _ENV_CLIENTS: dict = {}
 
 
-def _client(client):
-    """The Dask client to use: ``client``, or the one to the scheduler named by
-    :data:`SCHEDULER_ENV` (made once), or None (this machine's threads)."""
-    if client is not None:
-        return client
+def environment_client():
+    """The client to the scheduler named by :data:`SCHEDULER_ENV` (made once per process and
+    address), or None when the variable is unset or empty.
+
+    Raises
+    ------
+    ValueError
+        The scheduler cannot be reached (see :func:`connect`).
+    """
     address = os.environ.get(SCHEDULER_ENV, "").strip()
     if not address:
         return None
     if address not in _ENV_CLIENTS:
         _ENV_CLIENTS[address] = connect(address, SCHEDULER_ENV)
     return _ENV_CLIENTS[address]
+
+
+def _client(client):
+    """The Dask client to use: ``client``; None for ``False`` (this machine's threads, whatever
+    the environment says); else :func:`environment_client`."""
+    if client is False:
+        return None
+    if client is not None:
+        return client
+    return environment_client()
 
 
 def _run(tasks: list, observers, base: dict, client, progress) -> list:
@@ -309,9 +324,10 @@ def sweep(base: Scenario, axes: Mapping, *, observers=("fast", "slow"), client=N
         Field -> 1-D values (within the field's bounds), any number of fields; the grid is
         their outer product.
     observers : sequence of str, optional
-    client : dask.distributed.Client, optional
+    client : dask.distributed.Client or False, optional
         Run one task per :data:`BATCH` cells on this cluster (default: the scheduler in
-        ``TWOMASS_DASK_SCHEDULER``, or this machine's threads).
+        ``TWOMASS_DASK_SCHEDULER``, or this machine's threads; ``False``: this machine's
+        threads even when the variable is set).
     progress : callable, optional
         Called with the fraction done after each batch.
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import html
 import math
 import os
+import time
 from functools import partial
 
 import numpy as np
@@ -25,11 +26,12 @@ import twomass as tm
 from twomass import tolerance
 from twomass.scenario import BOUNDS
 
-from .compat import guard_client_changes
+from .compat import guard_client_changes, hold
 from .controls import refusal
 from .figures import COLORS
 from .jobs import MAPS, Busy, Cancelled, MapJob
 from .layout import touch
+from .tables import table_html, table_pane
 
 #: The inertia ratios the probability is computed at (log-spaced over the paper's range).
 RATIOS = (0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -52,7 +54,10 @@ METRICS = {"overshoot": "overshoot", "settling_time": "settling time (s)",
 #: fixed-width items their sum as its least width; a stretching number input collapsed to 0 px
 #: on a phone).
 NARROW = dict(width=170)
-_CLIENT: dict = {}
+#: Seconds before a scheduler that did not answer is tried again.
+RETRY_S = 60.0
+#: Address -> (time.monotonic() of the failed attempt, why).
+_UNREACHABLE: dict = {}
 
 
 def _in_range(w, value):
@@ -69,25 +74,28 @@ def pairs(*widgets) -> list:
             for k in range(0, len(widgets), 2)]
 
 
-def server_client():
-    """The server's Dask client (``TWOMASS_DASK_SCHEDULER``), made once per process, and what
-    the tab says about where the work runs."""
+def where_work_runs():
+    """(client, what the tab says): the Dask client of ``TWOMASS_DASK_SCHEDULER`` when the
+    server has one and it answers, else ``False`` (this server's threads: see
+    :func:`twomass.tolerance.environment_client`). Called off the event loop: connecting can
+    take :data:`twomass.tolerance.CONNECT_TIMEOUT`; an unreachable scheduler is tried again
+    after :data:`RETRY_S`."""
     address = os.environ.get(tolerance.SCHEDULER_ENV, "").strip()
     if not address:
-        return None, "on this server's threads"
-    if "client" not in _CLIENT:
+        return False, "on this server's threads"
+    failed = _UNREACHABLE.get(address)
+    if failed is None or time.monotonic() - failed[0] > RETRY_S:
         try:
-            from dask.distributed import Client
+            return tolerance.environment_client(), f"on the Dask cluster at {address}"
+        except ValueError as exc:
+            failed = _UNREACHABLE[address] = (time.monotonic(), str(exc))
+    return False, f"on this server's threads: {failed[1]}"
 
-            _CLIENT["client"] = Client(address, timeout=tolerance.CONNECT_TIMEOUT)
-        except Exception as exc:  # noqa: BLE001 - any failure to connect: run here instead
-            _CLIENT["client"] = None
-            _CLIENT["why"] = f"{type(exc).__name__}"
-    c = _CLIENT["client"]
-    if c is None:
-        return None, (f"on this server's threads: the cluster at {address} cannot be reached "
-                      f"({_CLIENT.get('why', '')})")
-    return c, f"on the Dask cluster at {address}"
+
+def where_said() -> str:
+    """Where a press of the button runs, as the tab says it before the press."""
+    address = os.environ.get(tolerance.SCHEDULER_ENV, "").strip()
+    return f"on the Dask cluster at {address}" if address else "on this server's threads"
 
 
 def spread_of(values: dict, fields: dict) -> dict:
@@ -114,10 +122,11 @@ def spread_of(values: dict, fields: dict) -> dict:
     return out
 
 
-def tolerance_curve(base: tm.Scenario, spread: dict, spec: dict, n: int, client=None,
+def tolerance_curve(base: tm.Scenario, spread: dict, spec: dict, n: int, client=False,
                     progress=None) -> dict:
     """The Monte Carlo at each of :data:`RATIOS` (seed = its index): R0 -> MonteCarloResult,
-    or the ValueError that R0 gives (e.g. no slow design)."""
+    or the ValueError that R0 gives (e.g. no slow design). ``client`` as in
+    :func:`twomass.monte_carlo` (default: this machine's threads)."""
     out = {}
     for k, r in enumerate(RATIOS):
         def sub(f, k=k):
@@ -132,6 +141,21 @@ def tolerance_curve(base: tm.Scenario, spread: dict, spec: dict, n: int, client=
         except ValueError as exc:
             out[r] = exc
     return out
+
+
+def probability_table(res: dict) -> str:
+    """The curve as a table: per R0 and observer, P(spec met) and its 95 % interval in % (one
+    decimal), or why that R0 has no result."""
+    rows = []
+    for r, m in res.items():
+        if isinstance(m, Exception):
+            rows.append((f"{r:g}", *(str(m) for _ in OBSERVERS)))
+        else:
+            rows.append((f"{r:g}", *(f"{100 * m.probability[o]:.1f} % [{100 * m.interval[o][0]:.1f}"
+                                     f" … {100 * m.interval[o][1]:.1f}]" for o in OBSERVERS)))
+    return table_html("tolerances", ("R0", *(f"{o} observer" for o in OBSERVERS)), rows,
+                      caption="P(spec met) [95 % Wilson interval] by inertia ratio",
+                      num_cols=(1, 2), min_width=300)
 
 
 class ToleranceView(pn.viewable.Viewer):
@@ -179,6 +203,7 @@ class ToleranceView(pn.viewable.Viewer):
                 + f"; kept {w.value:g}"), check=partial(_in_range, w))
         self.progress = pn.indicators.Progress(value=0, max=100, width=200, visible=False)
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", name="tolerance_status")
+        self.table = table_pane(name="tolerance_table")
         self.curve = {o: ColumnDataSource(name=f"tolerance_curve_{o}",
                                           data={"r": [], "p": [], "lo": [], "hi": []})
                       for o in OBSERVERS}
@@ -199,7 +224,7 @@ class ToleranceView(pn.viewable.Viewer):
         self.status.object = f'<p role="status">{html.escape(text)}</p>'
 
     def _say_idle(self) -> None:
-        _, where = server_client()
+        where = where_said()
         self._say(f"Set the spreads and the specification, then press “Compute tolerances”: "
                   f"{len(RATIOS)} inertia ratios × up to {max(SAMPLES):,} samples × 2 observers, "
                   f"run {where}.")
@@ -240,19 +265,23 @@ class ToleranceView(pn.viewable.Viewer):
         except ValueError as exc:
             self._say(f"Cannot compute: {exc}")
             return
-        client, where = server_client()
         doc = pn.state.curdoc
         job = MapJob(doc if doc is not None and doc.session_context else None,
-                     partial(tolerance_curve, base, spread, spec, n, client),
+                     partial(self._work, base, spread, spec, n),
                      self._place, self._progress, self._done)
         try:
             MAPS.submit(job)
         except Busy as exc:
             self._say(f"The server is busy ({exc}); please press again in a minute.")
             return
-        self._job, self._where = job, where
+        self._job, self._where = job, where_said()
         self.button.disabled, self.cancel.disabled = True, False
         self.progress.value, self.progress.visible = 0, True
+
+    def _work(self, base, spread, spec, n, progress=None) -> dict:
+        """The job's work (a worker thread): where it runs, then the curve."""
+        client, self._where = where_work_runs()
+        return tolerance_curve(base, spread, spec, n, client, progress)
 
     def stop(self) -> None:
         """Cancel: the job leaves the queue or stops after its current batch (a click when
@@ -318,7 +347,7 @@ class ToleranceView(pn.viewable.Viewer):
         res = self.result
         if res is None:
             return
-        with pn.io.hold():
+        with hold():
             for o in OBSERVERS:
                 ok = [(r, m) for r, m in res.items() if not isinstance(m, Exception)]
                 self.curve[o].data = {"r": [r for r, _ in ok],
@@ -349,6 +378,7 @@ class ToleranceView(pn.viewable.Viewer):
                         opts[f"{o} #{f['sample']}: {text}"] = f"{o}:{f['sample']}"
                 self.failing.options = opts
                 self.load_button.disabled = not opts
+            self.table.object = probability_table(res)
             parts = []
             for r, m in res.items():
                 if isinstance(m, Exception):
@@ -390,6 +420,7 @@ class ToleranceView(pn.viewable.Viewer):
             pn.Row(self.button, self.cancel), self.progress,
             self.status,
             pn.pane.Bokeh(self.figs[0], sizing_mode="stretch_width"),
+            self.table,
             pn.Row(self.metric, self.at, sizing_mode="stretch_width"),
             pn.pane.Bokeh(self.figs[1], sizing_mode="stretch_width"),
             self.failing, self.load_button,
