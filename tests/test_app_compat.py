@@ -256,6 +256,11 @@ def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(co
         lambda p, v: refused.append((p, v)))
     assert metric._process_property_change({"value": "iae"}) == {"value": "iae"}
     assert metric._process_property_change({"value": "IAE"}) == {}   # a label is not sent
+    # a Select without options (Panel's labels are then {}): any value is refused (the
+    # Tolerances tab's failing samples before a run took one silently)
+    empty = compat.guard_client_changes(pn.widgets.Select(options=[]),
+                                        lambda p, v: refused.append((p, v)))
+    assert empty._process_property_change({"value": "zzz"}) == {}
     radio = pn.widgets.RadioButtonGroup(options=["x", "y"])
     assert radio._process_property_change({"active": -1}) == {"value": "y"}   # unwrapped: last
     compat.guard_client_changes(radio, lambda p, v: refused.append((p, v)))
@@ -274,8 +279,8 @@ def test_guard_client_changes_drops_what_panel_cannot_map_or_no_browser_sends(co
     assert slider._process_property_change({"start": float("nan")}) == {}
     assert slider._process_property_change({"value": 10 ** 400}) == {}
     assert slider._process_property_change({"value": 0.25}) == {"value": 0.25}
-    assert [p for p, _ in refused] == ["value", "value", "value", "active", "active", "active",
-                                       "disabled", "start", "value"]
+    assert [p for p, _ in refused] == ["value", "value", "value", "value", "active", "active",
+                                       "active", "disabled", "start", "value"]
 
 
 def test_guard_client_changes_refuses_a_toggle_groups_bad_indices(compat):
@@ -495,28 +500,3 @@ def test_keyboard_shim_is_installed_by_the_app():
     main = (REPO_ROOT / "app" / "main.py").read_text()
     assert 'js_on_event("document_ready", CustomJS(code=KEYBOARD_JS))' in main
 
-
-# -- hold -------------------------------------------------------------------------------------
-def test_hold_sends_a_blocks_changes_together_once_it_ends(compat):
-    """Inside ``hold(doc)`` the document's change callbacks see nothing; at its end they see
-    each changed property once, with its last value (Bokeh's 'combine'); a hold inside it
-    leaves the sending to the outer one. (That a page pulled mid-build gets them, where
-    ``pn.io.hold`` dropped them, is test_app_late_connection.py.)"""
-    from bokeh.document import Document
-    from bokeh.models import Div
-
-    doc, div = Document(), Div(text="a")
-    doc.add_root(div)
-    seen = []
-    doc.on_change(lambda event: seen.append((event.attr, event.new)))
-    with compat.hold(doc):
-        div.text = "b"
-        with compat.hold(doc):
-            div.text = "c"
-        assert seen == []
-        div.width = 7
-    assert sorted(seen) == [("text", "c"), ("width", 7)]
-    assert doc.callbacks.hold_value is None
-    with compat.hold(None):          # no page: nothing to hold (pn.state.curdoc is None here)
-        div.text = "d"
-    assert seen[-1] == ("text", "d")

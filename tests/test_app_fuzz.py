@@ -620,6 +620,7 @@ class Run:
             r.moved = [f"{self._who(mid)}.{a} {short(v)} -> {short(c.get(c.server, mid, a))}"
                        for (mid, a), v in before.items()
                        if a in ("value", "active") and (mid, a) != (model, attr)
+                       and c.text(mid) not in RESULT_WIDGETS
                        and not same(c.get(c.server, mid, a), v)]
             if self.notice_id:
                 visible = c.get(c.client, self.notice_id, "visible")
@@ -657,7 +658,8 @@ class Run:
         still off, re-sent in one message, then (if still off) 'custom' and the preset again."""
         c = self.c
         off = lambda: [(k, v) for k, v in self.baseline.items()   # noqa: E731
-                       if not same(c.get(c.server, *k), v)]
+                       if not same(c.get(c.server, *k), v)
+                       and c.text(k[0]) not in RESULT_WIDGETS]
         preset = self.baseline.get((self.preset_id, "value"))
         quick = {"first_window": QUIET_WINDOW}     # a change the app takes: no notice expected
         if off() and preset is not None and not same(c.get(c.server, self.preset_id, "value"),
@@ -809,6 +811,8 @@ class Run:
                                    f"figures' data was sent {runs} times")
             r.log = c.log_since(r.log_offset)
             r.note = (r.note + "; " if r.note else "") + f"first run {elapsed:.1f} s"
+            for key in [k for k in self.baseline if c.text(k[0]) in RESULT_WIDGETS]:
+                self.baseline[key] = self.initial[key] = c.get(c.server, *key)   # the run's
 
     async def tap_cases(self):
         c = self.c
@@ -874,10 +878,16 @@ class Run:
         self.final_doc = json.loads(content)["doc"]
 
 
-#: Buttons that walk or reset the page's history (``views.HistoryView``).
-#: Buttons that change the state when enabled: the history's and the paper guide's.
+#: Buttons that change the state when enabled: the history's, the paper guide's, the pin's and
+#: the Tolerances tab's "Load into Compare".
 HISTORY_BUTTONS = ("Undo", "Redo", "Reset to defaults", "Reset to preset", "‹ Previous",
-                   "Next ›", "Back to the figure", "Pin this run (A)", "Unpin")
+                   "Next ›", "Back to the figure", "Pin this run (A)", "Unpin",
+                   "Load into Compare")
+
+
+#: Widgets whose options and value a computation sets (the Tolerances tab's failing samples,
+#: after "Compute tolerances"): a run moving them is its result, not a fault.
+RESULT_WIDGETS = ("Failing samples (at this R0)",)
 
 
 def _after(seconds: float):

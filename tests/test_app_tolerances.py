@@ -36,6 +36,17 @@ def test_the_probabilities_shown_are_the_computed_ones_and_a_failure_loads(page)
     shown = dict(re.findall(r"(fast|slow) (\d+)%", _status(page)))
     for o in ("fast", "slow"):
         assert int(shown[o]) == round(100 * res[1.0].probability[o]), (o, shown)
+    # the table: every R0, both observers, the probability and its 95 % Wilson interval
+    rows = _read(page)["tables"]["tolerances"]
+    assert [float(r[0]) for r in rows] == list(RATIOS), rows
+    for r0, *cells in rows:
+        m = res[float(r0)]
+        for o, cell in zip(("fast", "slow"), cells):
+            p, lo, hi = map(float, re.match(r"([\d.]+) % \[([\d.]+) … ([\d.]+)\]",
+                                            cell).groups())
+            want = (m.probability[o], *m.interval[o])
+            assert all(abs(a / 100 - b) <= 0.0005 for a, b in zip((p, lo, hi), want)), \
+                (r0, o, cell, want)
     # the first failing sample in the list, loaded into Compare: the URL takes its values
     select = page.locator("select:has(option:text-matches('#\\\\d+'))")
     label = select.locator("option").first.text_content()

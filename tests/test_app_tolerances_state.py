@@ -44,12 +44,13 @@ def _run(v, timeout=120):
 def test_spreads_about_the_page_clipped_to_the_bounds():
     """± about the value, 0..width for the backlash, ± a fraction of the torque limit; clipped
     to the field's bounds; a zero width or an infinite limit leaves the field fixed."""
-    fields = {"err_JL": 0.9, "err_JM": 0.0, "err_Ks": 0.0, "backlash": 0.0,
+    fields = {"err_JL": 0.4, "err_JM": 0.0, "err_Ks": 0.0, "backlash": 0.0,
               "torque_limit": math.inf}
     got = spread_of({"err_JL": 0.2, "err_JM": 0.0, "err_Ks": 0.1, "backlash": 0.02,
                      "torque_limit": 0.2}, fields)
-    # err_JL: 0.9 ± 0.2 = [0.7, 1.1], cut at the field's upper bound
-    assert got["err_JL"] == ("uniform", 0.7, min(1.1, BOUNDS["err_JL"][1]))
+    # err_JL: 0.4 ± 0.2 = [0.2, 0.6], cut at the field's upper bound (0.5)
+    assert BOUNDS["err_JL"][1] < 0.6
+    assert got["err_JL"] == ("uniform", 0.4 - 0.2, BOUNDS["err_JL"][1])
     assert "err_JM" not in got and "torque_limit" not in got
     assert got["err_Ks"] == ("uniform", -0.1, 0.1)
     assert got["backlash"] == ("uniform", 0.0, 0.02)
@@ -78,7 +79,7 @@ def test_the_table_shows_the_core_monte_carlo_at_each_ratio(dash):
             lo, hi = mc.interval[o]
             assert text == (f"{100 * mc.probability[o]:.1f} % [{100 * lo:.1f} … "
                             f"{100 * hi:.1f}]"), (r, o, text)
-    assert "on this server's threads" in v.status.object
+    assert "on this server&#x27;s threads" in v.status.object
 
 
 def test_a_bad_number_entry_is_refused_with_its_label_and_kept(dash):

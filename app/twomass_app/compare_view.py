@@ -4,7 +4,7 @@ paper's figures to follow (:mod:`.guide`), the A/B pin (:mod:`.pin`) and the swi
 of the animated machine (:mod:`.machine`, drawn above each observer's time responses).
 
 Each view takes the store and follows it (Panel's store-and-views pattern): a new result
-(``Store.results``) is assigned to the sources in place, inside ``compat.hold()``, so the page
+(``Store.results``) is assigned to the sources in place, inside ``pn.io.hold()``, so the page
 gets it in one message. Only what is on screen is sent: a tab's figures are built when the tab
 is first shown, and its data is sent when it is shown after a change.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import panel as pn
 
-from .compat import guard_client_changes, hold, skip_server_debounce
+from .compat import guard_client_changes, skip_server_debounce
 from .compute import OBSERVERS, PAPER
 from .controls import plain, refusal
 from .figures import GROUPS, ObserverFigures, RangeFitter, legend_html, shared_ranges
@@ -205,7 +205,7 @@ class ObserverColumn(pn.viewable.Viewer):
 
     def present(self, on: bool) -> None:
         """Presentation mode on or off: the figures' fonts and heights, the table folded, the
-        annotations' words below the torque plot (call inside ``compat.hold()``)."""
+        annotations' words below the torque plot (call inside ``pn.io.hold()``)."""
         self.figs.present(on)
         self.gains_card.collapsed = on
         self.arrange_time()
@@ -213,7 +213,7 @@ class ObserverColumn(pn.viewable.Viewer):
     def annotate(self) -> None:
         """The annotations switched on or off (nothing is recomputed)."""
         on = self.store.state.annotations == "on"
-        with hold():
+        with pn.io.hold():
             self.caption.visible = on
             self.figs.annotate(on)
 
@@ -267,7 +267,7 @@ class CompareView(pn.viewable.Viewer):
         self.ranges.fit(self.store.results, self.pin.results, view_columns(self.store.state.view))
 
     def _on_results(self, *events) -> None:
-        with hold():
+        with pn.io.hold():
             self._fit()
             if self.player is not None and self.store.state.machine == "on":
                 self.player.update(self.store.results)
@@ -282,14 +282,14 @@ class CompareView(pn.viewable.Viewer):
         if fit is not None:
             b = bode_of(fit.measured)
             data = {k: b[k] for k in data}
-        with hold():
+        with pn.io.hold():
             for column in self.columns.values():
                 column.figs.measured.data = dict(data)
 
     def _on_pin(self, *events) -> None:
         """A run pinned or unpinned: the time ranges fit both runs (or the current one)."""
         if self.store.results is not None:
-            with hold():
+            with pn.io.hold():
                 self._fit()
 
     def _on_machine(self, *events) -> None:
@@ -297,7 +297,7 @@ class CompareView(pn.viewable.Viewer):
         player, the cursors on their time plots), then only shown or hidden."""
         on = self.store.state.machine == "on"
         res = self.store.results
-        with hold():
+        with pn.io.hold():
             if on and self.player is None:
                 machines = {o: Machine(o) for o in self.columns}
                 self.player = Player(machines, self.figs, self.store.jobs.doc)
@@ -338,7 +338,7 @@ class CompareView(pn.viewable.Viewer):
         Followed on the server, not with ``jslink``: a Panel link makes Panel walk the whole
         document for links on every later layout change.
         """
-        with hold():
+        with pn.io.hold():
             for column in self.columns.values():
                 if column.tabs.active != event.new:   # (param.trigger fires even an equal value)
                     column.tabs.active = event.new
@@ -351,14 +351,14 @@ class CompareView(pn.viewable.Viewer):
 
     def _on_presentation(self, *events) -> None:
         on = self.store.state.presentation == "on"
-        with hold():
+        with pn.io.hold():
             for column in self.columns.values():
                 column.present(on)
             self.verdict.card.collapsed = on
             self.panel.stylesheets = [FIRST_LAST_CSS] + ([PRESENT_ORDER_CSS] if on else [])
 
     def _on_view(self, *events) -> None:
-        with hold():
+        with pn.io.hold():
             self._place()
             if self.store.results is not None:
                 self._fit()

@@ -31,11 +31,6 @@ relies on changes, so that an upgrade shows here and nowhere else.
   plots' canvases and toolbar buttons leave the tab order, a card's header button is named by
   its title and a checkbox by its text (Bokeh 3.9 draws it as a ``div`` beside the input,
   not a ``label``);
-- :func:`hold` collects a callback's model changes as ``pn.io.hold`` does, with Bokeh's own
-  ``Document.hold`` / ``unhold``: Panel's drops the changes it held on a page that has not yet
-  sent ``document_ready`` (it reads its private ``state._connected``, set by that event,
-  expecting the page to be pulled later); a page pulled while it was built in steps never got
-  the rest (``tests/test_app_late_connection.py``);
 - :func:`serialize_without_defaults` replaces Bokeh's ``HasProps.query_properties_with_values``
   for serialization (``include_defaults=False``) with one that does not compute the defaults
   it drops: the same JSON, a page's pull ~5× faster.
@@ -44,7 +39,6 @@ from __future__ import annotations
 
 import logging
 import warnings
-from contextlib import contextmanager
 from importlib import metadata
 from typing import Callable
 
@@ -134,6 +128,8 @@ def _option_texts(widget):
     as text for ``{label: value}`` options (Bokeh's options are then (value, label) pairs);
     None for other widgets."""
     labels = getattr(widget, "labels", None)
+    if isinstance(labels, dict) and not labels and hasattr(widget, "options"):
+        return []                        # (a Select without options: Panel gives {} here)
     if not isinstance(labels, list):
         return None
     options = widget.options
@@ -485,27 +481,3 @@ def serialize_without_defaults() -> bool:
     HasProps.query_properties_with_values = _query_properties_with_values
     return True
 
-
-@contextmanager
-def hold(doc=None):
-    """Send the model changes made inside in one go when the block ends (``pn.io.hold``'s
-    job), to every connection of the page, also one that has pulled the page but not yet sent
-    ``document_ready``.
-
-    Parameters
-    ----------
-    doc : bokeh.document.Document, optional
-        Default: ``pn.state.curdoc``. Without a document (no session) nothing is held; inside
-        another hold the outer one sends the changes.
-    """
-    import panel as pn
-
-    doc = doc or pn.state.curdoc
-    if doc is None or doc.callbacks.hold_value is not None:
-        yield
-        return
-    doc.hold("combine")
-    try:
-        yield
-    finally:
-        doc.unhold()

@@ -32,7 +32,6 @@ import panel as pn
 from bokeh.models import Spacer
 
 from . import theory
-from .compat import hold
 from .compare_view import CompareView, guarded_tabs
 from .controls import ControlsView
 from .identify_view import IdentifyView
@@ -140,7 +139,7 @@ class Dashboard(pn.viewable.Viewer):
         """Build a top-level tab when it is first opened; the Variants table is computed
         while its tab is open."""
         name = MAIN_TABS[event.new]
-        with hold():
+        with pn.io.hold():
             self._fill(name)
             self.store.variants_open = name == "Variants"
 
@@ -179,7 +178,7 @@ class Dashboard(pn.viewable.Viewer):
         """Presentation mode on or off: the page's text sizes (:data:`.layout.PRESENT_CSS`)
         and the controls' drawer folded (the Compare tab follows on its own)."""
         on = self.state.presentation == "on"
-        with hold():
+        with pn.io.hold():
             self.page.stylesheets = [PRESENT_CSS] if on else []
             self.drawer.collapsed = on
 

@@ -210,7 +210,7 @@ class ObserverFigures:
 
     def pin(self, res) -> None:
         """Show the pinned run's ω_L, T_M, observed plant and ω_ref → ω_L (``res``: its
-        ``compute.Results``; None: no pin). Call inside ``compat.hold()``."""
+        ``compute.Results``; None: no pin). Call inside ``pn.io.hold()``."""
         o = self.observer
         if res is None:
             self.pinned_time.data = {c: [] for c in PINNED_COLUMNS}
@@ -223,7 +223,7 @@ class ObserverFigures:
 
     def present(self, on: bool) -> None:
         """Presentation mode on or off for every built figure and those built later (call
-        inside ``compat.hold()``)."""
+        inside ``pn.io.hold()``)."""
         self.presenting = bool(on)
         for group in self._figs:
             self._present(group)
@@ -406,7 +406,7 @@ class ObserverFigures:
                                "marker": [m for _, m in points]}
 
     def annotate(self, on: bool) -> None:
-        """Annotations on or off (call inside ``compat.hold()``)."""
+        """Annotations on or off (call inside ``pn.io.hold()``)."""
         self.show_annotations = bool(on)
         self._show_annotations(self._res)
 
@@ -430,7 +430,7 @@ class ObserverFigures:
         return [f]
 
     def update(self, res, groups=GROUPS) -> None:
-        """Assign new data of some groups (call inside ``compat.hold()``).
+        """Assign new data of some groups (call inside ``pn.io.hold()``).
 
         Parameters
         ----------
@@ -559,7 +559,7 @@ class RangeFitter:
     def fit(self, res, pinned=None, observers=None) -> None:
         """Fit to ``res.time`` (a ``compute.Results``) and the lines drawn of a pinned run's
         (``pinned``: its Results, or None) of the columns shown (``observers``; default all);
-        call inside ``compat.hold()``."""
+        call inside ``pn.io.hold()``."""
         shown = [o for o in res.time if observers is None or o in observers]
         for key, cols in FITTED.items():
             parts = [res.time[o][c] for o in shown for c in cols]

@@ -11,7 +11,7 @@ import html
 
 import panel as pn
 
-from .compat import guard_client_changes, hold, skip_server_debounce
+from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .layout import WRAP_CSS, touch
 from .paper_figures import BY_KEY, FIGURES, KEYS, facts
@@ -120,7 +120,7 @@ class GuideView(pn.viewable.Viewer):
     def _show(self) -> None:
         key = self.store.state.figure
         order = [f.key for f in FIGURES]
-        with hold():
+        with pn.io.hold():
             show_quietly(self, self.select, key)
             self.buttons["‹ Previous"].disabled = key not in order[1:]
             self.buttons["Next ›"].disabled = key == order[-1]

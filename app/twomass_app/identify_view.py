@@ -22,7 +22,7 @@ import twomass as tm
 from twomass.examples import EXAMPLES, example_path
 from twomass.identification import PARAMETERS
 
-from .compat import guard_client_changes, hold
+from .compat import guard_client_changes
 from .controls import refusal
 from .exports import uploaded
 from .figures import COLORS, _fig, _legend
@@ -236,7 +236,7 @@ class IdentifyView(pn.viewable.Viewer):
 
     def _show(self) -> None:
         fit = self.store.measurement
-        with hold():
+        with pn.io.hold():
             self.use.disabled = self.clear.disabled = fit is None
             if fit is None:
                 self.measured.data = {k: [] for k in self.measured.data}

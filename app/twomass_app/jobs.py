@@ -29,7 +29,6 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
-from .compat import hold
 
 log = logging.getLogger("twomass.app")
 
@@ -97,11 +96,18 @@ def _on_loop(loop, doc, fn, *args) -> None:
     """Call ``fn(*args)`` as a callback of the document, from any thread.
 
     ``IOLoop.add_callback`` is the one thread-safe way onto the loop; there the document's own
-    next-tick callback takes its lock (Bokeh sends the model changes it makes).
+    next-tick callback takes its lock (Bokeh sends the model changes it makes). While a
+    connected browser draws the page, the call waits until it has (:func:`in_turns`).
     """
+    def deliver():
+        if _drawing(doc):        # shown once the browser has drawn the page (see in_turns)
+            _after_drawn(doc, deliver)
+        else:
+            fn(*args)
+
     def add():
         try:
-            doc.add_next_tick_callback(lambda: fn(*args))
+            doc.add_next_tick_callback(deliver)
         except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
             log.info("page closed before its result arrived (%s)", type(exc).__name__)
     loop.add_callback(add)
@@ -209,23 +215,23 @@ def in_turns(doc, steps) -> None:
         for step in steps:
             step()
         return
-    waiting = []
 
     def turn():
-        import panel as pn
-        from panel.io.state import set_curdoc
-
-        with set_curdoc(doc):
-            if _drawing(doc):
-                if not waiting:             # (once: the steps go on when the page is drawn)
-                    waiting.append(True)
-                    pn.state.onload(_next_turn)
-                return
+        if _drawing(doc):
+            _after_drawn(doc, turn)
+            return
         step = steps.pop(0)
+        # the step's changes in one message: Bokeh's own hold (a next-tick callback holds the
+        # document's lock, which its unhold needs); Panel's drops what it held on a page whose
+        # browser has not said document_ready, and with it the page's "built" mark
+        held = doc.callbacks.hold_value is None
+        if held:
+            doc.hold("combine")
         try:
-            with hold(doc):
-                step()
+            step()
         finally:
+            if held:
+                doc.unhold()
             if steps:
                 _next_turn()
 
@@ -241,12 +247,32 @@ def in_turns(doc, steps) -> None:
 
 
 def _drawing(doc) -> bool:
-    """A browser is connected to the page and has not yet said it has drawn it (call with
-    ``doc`` as Panel's current document)."""
+    """A browser is connected to the page and has not yet said it has drawn it
+    (``document_ready``): Panel drops the layout changes made meanwhile (:func:`in_turns`)."""
     import panel as pn
+    from panel.io.state import set_curdoc
 
-    session = doc.session_context.session
-    return bool(session is not None and session.connection_count and not pn.state.loaded)
+    context = getattr(doc, "session_context", None)
+    session = getattr(context, "session", None)
+    if session is None or not session.connection_count:
+        return False
+    with set_curdoc(doc):
+        return not pn.state.loaded
+
+
+def _after_drawn(doc, callback) -> None:
+    """Run ``callback`` in a callback of the document once the browser has drawn the page."""
+    import panel as pn
+    from panel.io.state import set_curdoc
+
+    def again():
+        try:
+            doc.add_next_tick_callback(callback)   # (the one Document method safe from threads)
+        except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
+            log.info("page closed before it was drawn (%s)", type(exc).__name__)
+
+    with set_curdoc(doc):
+        pn.state.onload(again)
 
 
 class Busy(RuntimeError):

@@ -32,7 +32,6 @@ import numpy as np
 import panel as pn
 from bokeh.models import Button, ColumnDataSource, CustomJS, Div, Select, Slider, Span
 
-from .compat import hold
 from .compute import OBSERVERS
 from .figures import COLORS
 from .jobs import in_turns
@@ -385,7 +384,7 @@ class Machine:
                                 sizing_mode="stretch_width")
 
     def update(self, res) -> None:
-        """Send a result's frames and numbers (call inside ``compat.hold()``)."""
+        """Send a result's frames and numbers (call inside ``pn.io.hold()``)."""
         o = self.observer
         self.frames.data = frames(res.time[o])
         info = res.machine[o]

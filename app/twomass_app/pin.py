@@ -11,7 +11,7 @@ import html
 
 import panel as pn
 
-from .compat import hold, skip_server_debounce
+from .compat import skip_server_debounce
 from .compute import column_scenarios, compute_scenarios
 from .layout import FOCUS_CSS, WRAP_CSS, touch
 from .state import FIELDS, DashboardState, field_text, parse_pin, pin_query, same
@@ -75,7 +75,7 @@ class PinView(pn.viewable.Viewer):
         fields, _ = parse_pin(text) if text else (None, None)
         self.fields = fields
         self.results = None if fields is None else compute_scenarios(column_scenarios(fields))
-        with hold():
+        with pn.io.hold():
             for figs in self.figures.values():
                 figs.pin(self.results)
             self._show()

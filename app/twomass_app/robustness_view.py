@@ -17,7 +17,7 @@ from bokeh.plotting import figure
 
 import twomass as tm
 
-from .compat import guard_client_changes, hold, skip_server_debounce
+from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .jobs import MAPS, Busy, MapJob
 from .layout import COLUMNS_CSS, FLOW_CSS, WRAP_CSS, touch
@@ -289,7 +289,7 @@ class RobustnessView(pn.viewable.Viewer):
             rng = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
             if rng[1] <= rng[0]:
                 rng = (rng[0], rng[0] + 1.0)
-        with hold():
+        with pn.io.hold():
             self.mapper.update(low=rng[0], high=rng[1])
             for o in OBSERVERS:
                 self.sources[o].data = {"image": [images[o]], "x": [lr[0] - dx / 2],
@@ -339,7 +339,7 @@ class RobustnessView(pn.viewable.Viewer):
         """Move the 'current settings' marker; say so when the map is out of date.
 
         Called from widget watchers, which Panel may run inside a button's event without the
-        document lock: Bokeh models are changed under ``compat.hold()`` (Panel then sends the
+        document lock: Bokeh models are changed under ``pn.io.hold()`` (Panel then sends the
         changes itself).
         """
         axis = self.axis.value if self.map is None else self.map.error_axis
@@ -348,7 +348,7 @@ class RobustnessView(pn.viewable.Viewer):
                 "These maps were computed for " + html.escape("; ".join(diff))
                 + ". Press <i>Compute maps</i> for the current settings.</div>")
         alpha = 0.35 if diff else 1.0
-        with hold():
+        with pn.io.hold():
             self.point.data = {"x": [math.log10(self.state.inertia_ratio)],
                                "y": [getattr(self.state, axis)]}
             if self.stale.object != text:

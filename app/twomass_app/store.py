@@ -26,7 +26,6 @@ from functools import partial
 import panel as pn
 import param
 
-from .compat import hold
 from .compute import Results, compute_scenarios, scenarios, variants_of
 from .jobs import Latest
 from .state import FIELDS, PAGE_KEYS, DashboardState, parse_query, run_steps, same, settle
@@ -131,7 +130,7 @@ class Store(param.Parameterized):
         for key in PAGE_KEYS:                     # what only the page shows: nothing to settle
             if key in values and values[key] != getattr(self.state, key):
                 changed[key] = values[key]
-        with hold():
+        with pn.io.hold():
             self._set(changed)
             if changed.keys() - set(PAGE_KEYS) or notices:  # (a value sent back: keep them)
                 self._accept(notices)
@@ -191,7 +190,7 @@ class Store(param.Parameterized):
 
         if fit is not None and not isinstance(fit, tm.Identification):
             raise TypeError(f"a measurement is a twomass.Identification, not {type(fit).__name__}")
-        with hold():
+        with pn.io.hold():
             self.say([])
             self.measurement = fit
 
@@ -206,7 +205,7 @@ class Store(param.Parameterized):
         source = self.state.param[events[0].name].label
         proposed = self.fields()
         settled, notices = settle(proposed, self._accepted, source)
-        with hold():
+        with pn.io.hold():
             self._set({k: v for k, v in settled.items() if not same(v, proposed[k])})
             self._accept(notices)
 
@@ -277,7 +276,7 @@ class Store(param.Parameterized):
         if key != self.fields():    # the state moved on meanwhile: compute that one
             self.compute()
             return
-        with hold():
+        with pn.io.hold():
             if out["compare"] is not None:
                 self._show_results(key, out["compare"])
             if out["variants"] is not None:
@@ -285,7 +284,7 @@ class Store(param.Parameterized):
 
     def _show_results(self, key, res) -> None:
         """Publish a Compare result (Results) or the reason there is none (ValueError)."""
-        with hold():
+        with pn.io.hold():
             if isinstance(res, ValueError):   # invalid combination: keep the last data, say why
                 self.param.update(computed=key, error=str(res))
             else:

@@ -26,7 +26,7 @@ import twomass as tm
 from twomass import tolerance
 from twomass.scenario import BOUNDS
 
-from .compat import guard_client_changes, hold
+from .compat import guard_client_changes, skip_server_debounce
 from .controls import refusal
 from .figures import COLORS
 from .jobs import MAPS, Busy, Cancelled, MapJob
@@ -58,6 +58,8 @@ NARROW = dict(width=170)
 RETRY_S = 60.0
 #: Address -> (time.monotonic() of the failed attempt, why).
 _UNREACHABLE: dict = {}
+#: The failing samples' only choice while there are none.
+NO_FAILING = {"none (compute first, or every sample met the spec)": "none"}
 
 
 def _in_range(w, value):
@@ -185,14 +187,15 @@ class ToleranceView(pn.viewable.Viewer):
         self.at = touch(pn.widgets.Select(label="at R0", options=list(RATIOS), value=1.0,
                                           **NARROW))
         self.failing = touch(pn.widgets.Select(label="Failing samples (at this R0)",
-                                               options=[], sizing_mode="stretch_width",
-                                               min_width=150))
+                                               options=dict(NO_FAILING), value="none",
+                                               sizing_mode="stretch_width", min_width=150))
         self.button = touch(pn.widgets.Button(label="Compute tolerances", color="primary",
                                               width=180))
         self.cancel = touch(pn.widgets.Button(label="Cancel", width=100, disabled=True))
         self.load_button = touch(pn.widgets.Button(label="Load into Compare", width=170,
                                                    disabled=True))
         for w in (self.n, self.metric, self.at, self.failing):
+            skip_server_debounce(w)          # (and a refused value is sent back at once)
             guard_client_changes(w, lambda prop, raw, *why, w=w: store.refuse(
                 w.label, refusal(prop, raw, "is not one of the choices")))
         # Panel's FloatInput does not enforce start/end on the server (nan, inf, 1e308 and -1
@@ -347,7 +350,7 @@ class ToleranceView(pn.viewable.Viewer):
         res = self.result
         if res is None:
             return
-        with hold():
+        with pn.io.hold():
             for o in OBSERVERS:
                 ok = [(r, m) for r, m in res.items() if not isinstance(m, Exception)]
                 self.curve[o].data = {"r": [r for r, _ in ok],
@@ -362,7 +365,7 @@ class ToleranceView(pn.viewable.Viewer):
             if m is None or isinstance(m, Exception):
                 for o in OBSERVERS:
                     self.hist[o].data = {"left": [], "right": [], "count": []}
-                self.failing.options, self.load_button.disabled = [], True
+                self.failing.options, self.load_button.disabled = dict(NO_FAILING), True
             else:
                 vals = {o: np.asarray(m.metrics[o][metric], float) for o in OBSERVERS}
                 finite = np.concatenate([v[np.isfinite(v)] for v in vals.values()])
@@ -376,7 +379,7 @@ class ToleranceView(pn.viewable.Viewer):
                     for f in m.failed[o][:10]:
                         text = ", ".join(f"{k} = {v:.3g}" for k, v in f.items() if k != "sample")
                         opts[f"{o} #{f['sample']}: {text}"] = f"{o}:{f['sample']}"
-                self.failing.options = opts
+                self.failing.options = opts or dict(NO_FAILING)
                 self.load_button.disabled = not opts
             self.table.object = probability_table(res)
             parts = []
@@ -389,7 +392,7 @@ class ToleranceView(pn.viewable.Viewer):
                       f"{ps}." + (" " + "; ".join(parts) if parts else ""))
 
     def _failing_changed(self) -> None:
-        self.load_button.disabled = not self.failing.value
+        self.load_button.disabled = ":" not in str(self.failing.value)
 
     def load_failing(self) -> None:
         """Load the chosen failing sample into the Compare tab (its fields and its R0)."""

@@ -18,7 +18,7 @@ from bokeh.models import ColumnDataSource, CustomJS
 import twomass as tm
 
 from . import exports
-from .compat import guard_client_changes, hold, skip_server_debounce
+from .compat import guard_client_changes, skip_server_debounce
 from .compute import VARIANT_METRICS
 from .controls import refusal
 from .layout import TOUCH_CSS, WRAP_CSS, touch
@@ -58,7 +58,7 @@ class NoticeView(pn.viewable.Viewer):
 
     def _show(self, *events) -> None:
         text = self.html()
-        with hold():
+        with pn.io.hold():
             if self.pane.object != text:
                 self.pane.object = text
             self.pane.visible = bool(text)
