@@ -264,6 +264,10 @@ def environment_client():
     """The client to the scheduler named by :data:`SCHEDULER_ENV` (made once per process and
     address), or None when the variable is unset or empty.
 
+    Returns
+    -------
+    dask.distributed.Client or None
+
     Raises
     ------
     ValueError
