@@ -340,8 +340,12 @@ class ToleranceView(pn.viewable.Viewer):
         p.yaxis.axis_label = "P(spec met)"
         h.yaxis.axis_label = "samples"
         p.xaxis.ticker = FixedTicker(ticks=list(RATIOS))
-        # where the curves are not: above the low R0's low probabilities; right of the bulk
-        p.legend.location, h.legend.location = "top_left", "top_right"
+        # the probability's legend below the plot (inside it covered the curves' points on a
+        # phone); the histogram's at its top right, beside the bulk
+        legend = p.legend[0]
+        p.add_layout(legend, "below")
+        legend.orientation, legend.location = "horizontal", "center"
+        h.legend.location = "top_right"
         for f in (p, h):
             f.toolbar.logo = None
         return p, h
