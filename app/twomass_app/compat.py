@@ -480,4 +480,3 @@ def serialize_without_defaults() -> bool:
     _STOCK_QUERY = HasProps.query_properties_with_values
     HasProps.query_properties_with_values = _query_properties_with_values
     return True
-

@@ -29,7 +29,6 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
-
 log = logging.getLogger("twomass.app")
 
 #: Threads computing page updates, shared by every page of the process (one update per page).
@@ -105,12 +104,7 @@ def _on_loop(loop, doc, fn, *args) -> None:
         else:
             fn(*args)
 
-    def add():
-        try:
-            doc.add_next_tick_callback(deliver)
-        except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
-            log.info("page closed before its result arrived (%s)", type(exc).__name__)
-    loop.add_callback(add)
+    loop.add_callback(lambda: _next_tick(doc, deliver, "its result arrived"))
 
 
 def _at_once(work, done) -> None:
@@ -197,9 +191,9 @@ def in_turns(doc, steps) -> None:
 
     Once a browser is connected and until it says it has drawn the page (``document_ready``),
     the steps wait: it can pull the page at any moment, and Panel 1.9.4 drops the layout changes
-    made in that interval (a Panel layout holds its model updates with ``pn.io.hold``, which discards
-    what it held on a page not yet ready, expecting the page to be pulled later). A browser
-    that pulled a half-built page then never got its controls
+    made in that interval (a Panel layout holds its model updates with ``pn.io.hold``, which
+    discards what it held on a page not yet ready, expecting the page to be pulled later). A
+    browser that pulled a half-built page then never got its controls
     (``tests/test_app_late_connection.py``).
 
     Parameters
@@ -236,10 +230,7 @@ def in_turns(doc, steps) -> None:
                 _next_turn()
 
     def _next_turn():
-        try:
-            doc.add_next_tick_callback(turn)     # (the one Document method safe from threads)
-        except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
-            log.info("page closed before it was built (%s)", type(exc).__name__)
+        if not _next_tick(doc, turn, "it was built"):
             steps.clear()
 
     if steps:
@@ -265,14 +256,19 @@ def _after_drawn(doc, callback) -> None:
     import panel as pn
     from panel.io.state import set_curdoc
 
-    def again():
-        try:
-            doc.add_next_tick_callback(callback)   # (the one Document method safe from threads)
-        except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
-            log.info("page closed before it was drawn (%s)", type(exc).__name__)
-
     with set_curdoc(doc):
-        pn.state.onload(again)
+        pn.state.onload(lambda: _next_tick(doc, callback, "it was drawn"))
+
+
+def _next_tick(doc, callback, before: str) -> bool:
+    """``doc.add_next_tick_callback(callback)`` (the one Document method safe from any
+    thread); False, logged as "page closed before <before>", if the page has closed."""
+    try:
+        doc.add_next_tick_callback(callback)
+    except Exception as exc:  # noqa: BLE001 - a destroyed document refuses callbacks
+        log.info("page closed before %s (%s)", before, type(exc).__name__)
+        return False
+    return True
 
 
 class Busy(RuntimeError):

@@ -82,13 +82,13 @@ def where_work_runs():
     :func:`twomass.tolerance.environment_client`). Called off the event loop: connecting can
     take :data:`twomass.tolerance.CONNECT_TIMEOUT`; an unreachable scheduler is tried again
     after :data:`RETRY_S`."""
-    address = os.environ.get(tolerance.SCHEDULER_ENV, "").strip()
+    address = _address()
     if not address:
-        return False, "on this server's threads"
+        return False, where_said()
     failed = _UNREACHABLE.get(address)
     if failed is None or time.monotonic() - failed[0] > RETRY_S:
         try:
-            return tolerance.environment_client(), f"on the Dask cluster at {address}"
+            return tolerance.environment_client(), where_said()
         except ValueError as exc:
             failed = _UNREACHABLE[address] = (time.monotonic(), str(exc))
     return False, f"on this server's threads: {failed[1]}"
@@ -96,8 +96,13 @@ def where_work_runs():
 
 def where_said() -> str:
     """Where a press of the button runs, as the tab says it before the press."""
-    address = os.environ.get(tolerance.SCHEDULER_ENV, "").strip()
+    address = _address()
     return f"on the Dask cluster at {address}" if address else "on this server's threads"
+
+
+def _address() -> str:
+    """The scheduler address of ``TWOMASS_DASK_SCHEDULER`` ("" without one)."""
+    return os.environ.get(tolerance.SCHEDULER_ENV, "").strip()
 
 
 def spread_of(values: dict, fields: dict) -> dict:
