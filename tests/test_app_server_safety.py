@@ -98,9 +98,14 @@ def _notice_in_doc(doc) -> str:
 
 
 def test_heavy_work_of_one_page_does_not_hold_up_another(server):
-    """While page A computes its Variants (24 runs of ~MAX_RUN_STEPS steps: seconds), page B
-    opens and gets its whole document first: A's work runs off the event loop. On the old code
-    B's page waited for A's batch (issue 12: new visitors waited 12-14 s)."""
+    """While page A computes its Variants twice over (24 runs of ~MAX_RUN_STEPS steps, then
+    again for the load inertia it was moved to meanwhile: ~7 s here), page B opens and gets its
+    whole document first: A's work runs off the event loop. On the old code B's page waited for
+    A's batch (issue 12: new visitors waited 12-14 s).
+
+    Twice over, not once: one batch takes ~3.5 s here, and B's page, built in steps over the
+    websocket, ~2-4 s, so after a single batch the order was a coin toss. A shows no Variants
+    table between the two (the first result is of a state it has left)."""
     base, log_path = server
     order = []
 
@@ -108,6 +113,7 @@ def test_heavy_work_of_one_page_does_not_hold_up_another(server):
         a = Page(f"{base}/app?{HEAVY}")
         await a.open()
         await a.set(a.main_tabs(), "active", 2)          # Variants: the batch starts
+        await a.set({"id": a.slider_id}, "value", 0.3)   # ... and the next one waits for it
         b = Page(f"{base}/app")
         b_open = asyncio.ensure_future(b.open())
         a_done = asyncio.ensure_future(a.wait_for(
