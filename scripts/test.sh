@@ -16,4 +16,7 @@ if [ "$(id -u)" = 0 ]; then
 fi
 python3 -m pip install -q -c constraints.txt -e ".[test,cluster]"
 python3 -m twomass.cli warmup
-python3 -m pytest -q
+# three workers on two cores: the browser, server and Docker tests mostly wait on other
+# processes; each file stays on one worker (its served app and browser are started once), in
+# file order, so the Docker check (first) runs beside the rest (benchmarks/RESULTS.md)
+python3 -m pytest -q -n 3 --dist loadfile --no-loadscope-reorder

@@ -113,6 +113,10 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if BROWSER_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.browser)
+    # the Docker check first (~4-11 min in one test): with the README's ``-n 3 --dist loadfile
+    # --no-loadscope-reorder`` the other workers run every other file meanwhile, and no worker
+    # is left with it at the end
+    items.sort(key=lambda item: item.get_closest_marker("docker") is None)
 
 
 @pytest.fixture(scope="session")
