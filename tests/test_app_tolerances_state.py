@@ -118,6 +118,25 @@ def test_every_spread_zero_says_nothing_varies(dash):
     assert "nothing varies" in v.status.object and v._job is None
 
 
+def test_a_run_counts_as_running_until_its_result_is_drawn(dash, monkeypatch):
+    """Whoever sees the job gone (``_job is None``: the button's guard, a waiting test) sees its
+    status and plots drawn. Without a session the result arrives on the worker thread; with the
+    job cleared before the drawing, a poll from another thread read "Computing …" after the run
+    (CI, three workers on two cores)."""
+    v = _view(dash)
+    running_while_drawn = []
+    draw = v._draw
+
+    def spy():
+        running_while_drawn.append(v._job is not None)
+        draw()
+    monkeypatch.setattr(v, "_draw", spy)
+    v.n.value = 100
+    _run(v)
+    assert running_while_drawn == [True]
+    assert "Computing" not in v.status.object and v.button.disabled is False
+
+
 def test_an_unreachable_scheduler_runs_here_and_says_so(dash, monkeypatch):
     """TWOMASS_DASK_SCHEDULER naming a port nobody listens on: the tab says beforehand where it
     will run, then runs on this server's threads and says why."""

@@ -316,14 +316,18 @@ class ToleranceView(pn.viewable.Viewer):
         self.progress.value = int(100 * fraction)
 
     def _done(self, result, error) -> None:
-        self._job = None
-        self.button.disabled, self.cancel.disabled, self.progress.visible = False, True, False
-        if error is not None:
-            self._say(f"Cannot compute: {error}" if isinstance(error, ValueError) else
-                      f"The computation failed ({type(error).__name__}); please report this.")
-            return
-        self.result = result
-        self._draw()
+        # the job counts as running until what it computed is shown: without a session this
+        # runs on the worker thread, and whoever sees ``_job`` gone reads the drawn status
+        try:
+            self.button.disabled, self.cancel.disabled, self.progress.visible = False, True, False
+            if error is not None:
+                self._say(f"Cannot compute: {error}" if isinstance(error, ValueError) else
+                          f"The computation failed ({type(error).__name__}); please report this.")
+                return
+            self.result = result
+            self._draw()
+        finally:
+            self._job = None
 
     # -- drawing --------------------------------------------------------------------------------
     def _figures(self):
