@@ -5,8 +5,8 @@ import panel as pn
 from bokeh.models import CustomJS
 from tornado.ioloop import IOLoop
 
-from twomass_app.compat import (KEYBOARD_JS, PAINT_SHIMS_JS, quiet_refused_client_values,
-                               serialize_without_defaults)
+from twomass_app.compat import (KEYBOARD_JS, PAINT_SHIMS_JS, quiet_close_after_a_lost_ping,
+                               quiet_refused_client_values, serialize_without_defaults)
 from twomass_app.dashboard import Dashboard
 from twomass_app.layout import DRAWER_JS, PAGE_TEMPLATE
 from twomass_app.views import HISTORY_KEYS_JS
@@ -20,6 +20,7 @@ freeze_startup_heap(IOLoop.current())   # once per process: the start leaves the
 quiet_closed_websockets(IOLoop.current().asyncio_loop)   # a page closed mid-update: one line
 quiet_refused_client_values()     # a client value Bokeh refuses: one log line, no traceback
 serialize_without_defaults()      # a page's pull: Bokeh's defaults are not computed to be dropped
+quiet_close_after_a_lost_ping()   # a page closed just as Bokeh pinged it: one line, no traceback
 
 dashboard = Dashboard(query=pn.state.session_args)     # the link applies before computing
 pn.state.onload(dashboard.page_loaded)

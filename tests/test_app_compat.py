@@ -500,3 +500,49 @@ def test_keyboard_shim_is_installed_by_the_app():
     main = (REPO_ROOT / "app" / "main.py").read_text()
     assert 'js_on_event("document_ready", CustomJS(code=KEYBOARD_JS))' in main
 
+
+
+# -- quiet_close_after_a_lost_ping ------------------------------------------------------
+def test_a_close_after_the_keep_alive_let_the_connection_go_is_one_log_line(compat, monkeypatch):
+    """Bokeh's keep-alive pings every client; a ping on a socket that has just died makes the
+    server let the connection go (``BokehTornado._keep_alive`` -> ``client_lost`` ->
+    ``detach_session``). When Tornado then reports the close, Bokeh's ``WSHandler.on_close``
+    reads ``connection.session``, whose assert fails: "Uncaught exception GET /app/ws" and a
+    traceback in the log (CI, three workers: ``test_no_traceback_in_the_server_log``)."""
+    from types import SimpleNamespace
+
+    from bokeh.server.connection import ServerConnection
+    from bokeh.server.views.ws import WSHandler
+
+    lost = []
+
+    class Session:              # what a ServerConnection asks of its session
+        def subscribe(self, connection):
+            pass
+
+        def unsubscribe(self, connection):
+            pass
+
+        def notify_connection_lost(self):
+            lost.append(self)
+
+    app = SimpleNamespace(client_lost=lambda connection: connection.detach_session())
+
+    def handler():
+        return SimpleNamespace(connection=ServerConnection(None, None, None, Session()),
+                               close_code=None, close_reason=None, application=app)
+
+    stock = compat._STOCK_ON_CLOSE or WSHandler.on_close
+    pinged_out = handler()
+    app.client_lost(pinged_out.connection)           # the ping found the socket closed
+    with pytest.raises(AssertionError):
+        stock(pinged_out)                            # Bokeh's own handler: the traceback
+    monkeypatch.setattr(WSHandler, "on_close", stock)
+    monkeypatch.setattr(compat, "_STOCK_ON_CLOSE", None)
+    assert compat.quiet_close_after_a_lost_ping() is True
+    assert compat.quiet_close_after_a_lost_ping() is False          # once
+    WSHandler.on_close(pinged_out)                   # one log line, no exception
+    assert lost == []
+    attached = handler()                             # an ordinary close: Bokeh's own handler
+    WSHandler.on_close(attached)
+    assert len(lost) == 1 and attached.connection._session is None

@@ -31,6 +31,9 @@ relies on changes, so that an upgrade shows here and nowhere else.
   plots' canvases and toolbar buttons leave the tab order, a card's header button is named by
   its title and a checkbox by its text (Bokeh 3.9 draws it as a ``div`` beside the input,
   not a ``label``);
+- :func:`quiet_close_after_a_lost_ping` wraps Bokeh's ``WSHandler.on_close`` (and reads
+  ``ServerConnection._session``): the close of a connection that Bokeh's keep-alive ping has
+  already let go was a traceback in the log;
 - :func:`serialize_without_defaults` replaces Bokeh's ``HasProps.query_properties_with_values``
   for serialization (``include_defaults=False``) with one that does not compute the defaults
   it drops: the same JSON, a page's pull ~5× faster.
@@ -479,4 +482,39 @@ def serialize_without_defaults() -> bool:
         return False
     _STOCK_QUERY = HasProps.query_properties_with_values
     HasProps.query_properties_with_values = _query_properties_with_values
+    return True
+
+
+_STOCK_ON_CLOSE = None               # Bokeh's WSHandler.on_close, once saved
+
+
+def quiet_close_after_a_lost_ping() -> bool:
+    """Make Bokeh's websocket close handler pass over a connection already let go (idempotent).
+
+    Bokeh 3.9's server pings every client on its keep-alive interval
+    (``BokehTornado._keep_alive``, ``bokeh/server/tornado.py``); a ping on a socket that has
+    just died raises ``WebSocketClosedError``, and the server lets the connection go
+    (``client_lost``, which detaches its session). When Tornado then reports the close,
+    ``WSHandler.on_close`` reads ``connection.session``, whose assert fails: "Uncaught
+    exception GET /app/ws" and a traceback in the log for a page that merely closed. Such a
+    close is now one log line; every other close goes through Bokeh's own handler. Returns
+    whether the shim was put in now.
+    """
+    global _STOCK_ON_CLOSE
+    from bokeh.server.views.ws import WSHandler
+
+    if _STOCK_ON_CLOSE is not None:
+        return False
+    stock = _STOCK_ON_CLOSE = WSHandler.on_close
+
+    def on_close(self) -> None:
+        connection = self.connection
+        if connection is not None and connection._session is None:
+            logging.getLogger("bokeh.server.views.ws").info(
+                "WebSocket connection closed: code=%s, reason=%r (already let go: a keep-alive "
+                "ping found it closed)", self.close_code, self.close_reason)
+            return
+        stock(self)
+
+    WSHandler.on_close = on_close
     return True
