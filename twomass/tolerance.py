@@ -41,7 +41,7 @@ from .simulate import METRIC_NAMES, simulate_batch
 
 __all__ = ["sweep", "monte_carlo", "MonteCarloResult", "wilson_interval", "connect", "BATCH",
            "MAX_SWEEP_RUNS", "MAX_SAMPLES", "SPEC_METRICS", "DISTRIBUTIONS", "SCHEDULER_ENV",
-           "environment_client"]
+           "scheduler_address", "environment_client"]
 
 #: Scenarios per batch (one simulate_batch call; one Dask task).
 BATCH = 1000
@@ -260,6 +260,16 @@ def connect(address: str, source: str = "the scheduler"):
 _ENV_CLIENTS: dict = {}
 
 
+def scheduler_address() -> str:
+    """The scheduler address named by :data:`SCHEDULER_ENV`, stripped ("" when it is unset).
+
+    Returns
+    -------
+    str
+    """
+    return os.environ.get(SCHEDULER_ENV, "").strip()
+
+
 def environment_client():
     """The client to the scheduler named by :data:`SCHEDULER_ENV` (made once per process and
     address), or None when the variable is unset or empty.
@@ -273,7 +283,7 @@ def environment_client():
     ValueError
         The scheduler cannot be reached (see :func:`connect`).
     """
-    address = os.environ.get(SCHEDULER_ENV, "").strip()
+    address = scheduler_address()
     if not address:
         return None
     if address not in _ENV_CLIENTS:

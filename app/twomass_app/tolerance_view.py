@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import html
 import math
-import os
 import time
 from functools import partial
 
@@ -82,7 +81,7 @@ def where_work_runs():
     :func:`twomass.tolerance.environment_client`). Called off the event loop: connecting can
     take :data:`twomass.tolerance.CONNECT_TIMEOUT`; an unreachable scheduler is tried again
     after :data:`RETRY_S`."""
-    address = _address()
+    address = tolerance.scheduler_address()
     if not address:
         return False, where_said()
     failed = _UNREACHABLE.get(address)
@@ -96,13 +95,8 @@ def where_work_runs():
 
 def where_said() -> str:
     """Where a press of the button runs, as the tab says it before the press."""
-    address = _address()
+    address = tolerance.scheduler_address()
     return f"on the Dask cluster at {address}" if address else "on this server's threads"
-
-
-def _address() -> str:
-    """The scheduler address of ``TWOMASS_DASK_SCHEDULER`` ("" without one)."""
-    return os.environ.get(tolerance.SCHEDULER_ENV, "").strip()
 
 
 def spread_of(values: dict, fields: dict) -> dict:
