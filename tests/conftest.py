@@ -101,6 +101,15 @@ def serve_panel(target: str, path: str, prefix: str = "twomass_app_", args=()):
         _stop(proc)
 
 
+class AtOnce:
+    """An executor that runs the work inside ``submit``: a job done before ``submit`` returns
+    (without a session a job's result arrives on its worker thread, which may beat the
+    caller's next line)."""
+
+    def submit(self, fn, *args):
+        fn(*args)
+
+
 #: Fixtures that open a served app or a browser: a test using one is a browser test.
 BROWSER_FIXTURES = {"app_server", "browser", "page"}
 

@@ -218,3 +218,16 @@ def _export(dash):
     from twomass_app.views import ExportView
 
     return ExportView(dash.store)
+
+
+def test_a_map_done_before_its_submit_returns_leaves_the_button_free(dash, monkeypatch):
+    """The page notes its map as running before it queues it: noted after, a map that was
+    already done stayed "running" for good (its button disabled, every later click refused)."""
+    from conftest import AtOnce
+    from twomass_app import jobs, robustness_view
+
+    monkeypatch.setattr(robustness_view, "MAPS", jobs.MapQueue(executor=AtOnce()))
+    view = dash.robustness
+    view.n.value = 10
+    view.button.clicks += 1
+    assert view.map is not None and view._job is None and view.button.disabled is False

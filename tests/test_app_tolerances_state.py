@@ -150,3 +150,17 @@ def test_an_unreachable_scheduler_runs_here_and_says_so(dash, monkeypatch):
     _run(v)
     assert "on this server&#x27;s threads: the Dask scheduler at" in v.status.object \
         and "cannot be reached" in v.status.object, v.status.object
+
+
+def test_a_run_done_before_its_submit_returns_leaves_the_button_free(dash, monkeypatch):
+    """The tab notes its run as running before it queues it: noted after, a run that was already
+    done stayed "running" for good (its button disabled, every later press refused)."""
+    from conftest import AtOnce
+    from twomass_app import jobs
+
+    monkeypatch.setattr(tolerance_view, "MAPS", jobs.MapQueue(executor=AtOnce()))
+    v = _view(dash)
+    v.n.value = 100
+    v.button.clicks += 1
+    assert v.result is not None and v._job is None and v.button.disabled is False
+    assert "Computing" not in v.status.object

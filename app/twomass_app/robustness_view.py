@@ -231,15 +231,17 @@ class RobustnessView(pn.viewable.Viewer):
         job = MapJob(doc if doc is not None and doc.session_context else None,
                      partial(plan_and_map, base, self.axis.value, n),
                      self._place, self._progress, partial(self._done, base))
-        try:
-            MAPS.submit(job)
-        except Busy as exc:
-            self._say(f"The server is busy ({exc}); please press “Compute maps” again in a "
-                      "minute.")
-            return
+        # running from here on: without a session the map may be done before submit returns
         self._job = job
         self.button.disabled = True
         self.progress.value, self.progress.visible = 0, True
+        try:
+            MAPS.submit(job)
+        except Busy as exc:
+            self._job = None
+            self.button.disabled, self.progress.visible = False, False
+            self._say(f"The server is busy ({exc}); please press “Compute maps” again in a "
+                      "minute.")
 
     def _place(self, n):
         if n == 0:
@@ -251,20 +253,24 @@ class RobustnessView(pn.viewable.Viewer):
         self.progress.value = int(100 * fraction)
 
     def _done(self, base, result, error):
-        self._job = None
-        self.button.disabled = False
-        self.progress.visible = False
-        if isinstance(error, ValueError):
-            self._say(f"Cannot compute the maps: {error}")
-            return
-        if error is not None:         # a defect (logged with its traceback), not an input
-            self._say(f"The map computation failed ({type(error).__name__}); please report "
-                      "this with the link.")
-            return
-        (self.map, reduced), self._base = result, base
-        self._draw()
-        if reduced:
-            self._say(self.status_text() + f" ({reduced}.)")
+        # the map counts as running until it is shown (as in the Tolerances tab: without a
+        # session this runs on the worker thread)
+        try:
+            self.button.disabled = False
+            self.progress.visible = False
+            if isinstance(error, ValueError):
+                self._say(f"Cannot compute the maps: {error}")
+                return
+            if error is not None:     # a defect (logged with its traceback), not an input
+                self._say(f"The map computation failed ({type(error).__name__}); please "
+                          "report this with the link.")
+                return
+            (self.map, reduced), self._base = result, base
+            self._draw()
+            if reduced:
+                self._say(self.status_text() + f" ({reduced}.)")
+        finally:
+            self._job = None
 
     def close(self):
         """The page has closed: its map leaves the queue (or stops after its current chunk)."""

@@ -271,14 +271,16 @@ class ToleranceView(pn.viewable.Viewer):
         job = MapJob(doc if doc is not None and doc.session_context else None,
                      partial(self._work, base, spread, spec, n),
                      self._place, self._progress, self._done)
-        try:
-            MAPS.submit(job)
-        except Busy as exc:
-            self._say(f"The server is busy ({exc}); please press again in a minute.")
-            return
+        # running from here on: without a session the job may be done before submit returns
         self._job, self._where = job, where_said()
         self.button.disabled, self.cancel.disabled = True, False
         self.progress.value, self.progress.visible = 0, True
+        try:
+            MAPS.submit(job)
+        except Busy as exc:
+            self._job = None
+            self.button.disabled, self.cancel.disabled, self.progress.visible = False, True, False
+            self._say(f"The server is busy ({exc}); please press again in a minute.")
 
     def _work(self, base, spread, spec, n, progress=None) -> dict:
         """The job's work (a worker thread): where it runs, then the curve."""
